@@ -388,3 +388,34 @@ def test_bad_requests_have_clear_messages(lib):
         ImpactData(V=0.3, u_max=0.005, t_u=0.03, v_final=0.31)
     with pytest.raises(LabqcError, match="uncertainty of Y_eq"):
         Prior("Y_eq", 1e5, 0.0)
+
+
+@pytest.mark.parametrize("model", ["MX", "SRKV", "LOG"])
+@pytest.mark.parametrize("base", ["bonded", "frictionless"])
+def test_layer_curve_source_equals_the_library_lookup(model, base):
+    """LibraryCurves on a layer table at a fixed Poisson ratio (the Poisson axis contracted
+    once, then the smaller table interpolated) against lookup(): the same values to rounding
+    (rtol 1e-12), the same error estimates and status; points whose stencil has missing
+    nodes (near the no-rebound limit) take the full valid-run interpolation. The bundled
+    library (the test library has no layer tables)."""
+    from labqc.identify import LibraryCurves
+    from labqc.library import load_library
+
+    lib = load_library()
+    lc = LibraryCurves(lib)
+    rg = lc.ranges(model, True, base)
+    rng = np.random.default_rng(5)
+    n = 400
+    P = 10 ** rng.uniform(*np.log10(rg["Pi_tau_theta"]), n)
+    chi = rng.uniform(*rg["chi"], n)
+    sh = rng.uniform(*rg["shape"], n) if "shape" in rg else None
+    for nu in (0.0, 0.3, 0.37):
+        a = lc.responses(model, sh, P, chi, nu, base, layered=True)
+        r = lib.lookup(model, shape=sh, Pi_tau_theta=P, chi=chi, nu=nu, base=base)
+        for k in ("Pi_u", "Pi_rest", "Pi_a", "t_u_theta", "t_a_theta", "t_contact_theta"):
+            np.testing.assert_allclose(a[k], r[k], rtol=1e-12, atol=1e-14,
+                                       err_msg=f"{model} {base} nu={nu} {k}")
+            np.testing.assert_allclose(a["error"][k], r["error"][k], rtol=1e-12, atol=1e-15,
+                                       err_msg=f"{model} {base} nu={nu} {k} err")
+        np.testing.assert_array_equal(a["status"], r["status"], err_msg=f"{model} status")
+        assert np.isnan(a["Pi_u"]).sum() == np.isnan(r["Pi_u"]).sum()

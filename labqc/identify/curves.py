@@ -22,9 +22,80 @@ from typing import Any
 import numpy as np
 
 from labqc.errors import LabqcError
+from labqc.library.grid import to_coord
 from labqc.library.groups import RESPONSES, SHAPE_KEYS, SHAPE_RANGES, check_model
 
 __all__ = ["LibraryCurves", "SimulationCurves", "default_curves"]
+
+
+class _TablePlan:
+    """What a table's look-ups need, prepared once: axis clamps and coordinates, the
+    interpolator, cell strides and the flattened per-cell error estimates."""
+
+    def __init__(self, t):
+        from labqc.library.interp import TableInterpolator
+
+        spec = t.spec
+        self.axes = [(a.name, a.values[0], a.values[-1], a.coordinate) for a in spec.axes]
+        self.nodes = [np.asarray(a.coords, float) for a in spec.axes]
+        self.interp = TableInterpolator(self.nodes[:-1], self.nodes[-1], t.responses)
+        cell_shape = tuple(max(n.size - 1, 1) for n in self.nodes)
+        self.strides = [int(np.prod(cell_shape[i + 1:])) for i in range(len(cell_shape))]
+        self.error = {k: np.ascontiguousarray(t.error[k], float).ravel() for k in RESPONSES}
+        for k in RESPONSES:
+            if self.error[k].size != int(np.prod(cell_shape)):
+                raise LabqcError(f"table {spec.table_id}: error estimate of {k} has "
+                                 f"{self.error[k].size} cells, expected {cell_shape}")
+        self.tol = float(spec.tol)
+        self._sliced: dict[tuple, Any] = {}
+
+    def sliced(self, name: str, coord: float):
+        """The interpolator with smooth axis ``name`` contracted at ``coord`` (interpolation
+        coordinate), or None if the table has no such axis.
+
+        The kernel's value is a weighted sum over every node of each smooth axis (spline
+        weights) of Hermite values along Pi_tau_theta, linear in the node values and
+        x-slopes; summing the values and slopes over one axis with its weights first gives
+        the same interpolant (to rounding) on a table with one axis less: for a fixed
+        Poisson ratio the layer tables cost a fifth. Where a contracted value is NaN (a node
+        without a result in the stencil), the caller must use the full interpolator, whose
+        valid-run splines treat missing nodes.
+        """
+        names = [a[0] for a in self.axes[:-1]]
+        if name not in names:
+            return None
+        key = (name, float(coord))
+        ti = self._sliced.get(key)
+        if ti is None:
+            from labqc.library import _interp_kernels as K
+
+            full = self.interp
+            k = names.index(name)
+            c, S = full._c[k], full._S[k]
+            w = np.empty(c.size)
+            K._weights(c, S, K._locate(c, float(coord)), float(coord), w)
+            ti = object.__new__(type(full))
+            ti.__dict__.update(full.__dict__)
+            with np.errstate(invalid="ignore"):
+                ti.Z = np.ascontiguousarray(np.expand_dims(
+                    np.tensordot(np.moveaxis(full.Z, k, -1), w, axes=([-1], [0])), -3))
+                ti.D = np.ascontiguousarray(np.expand_dims(
+                    np.tensordot(np.moveaxis(full.D, k, -1), w, axes=([-1], [0])), -3))
+            # the contracted axis goes last among the three (size 1, weight 1)
+            order = [i for i in range(3) if i != k]
+            ti._c = [full._c[i] for i in order] + [np.zeros(1)]
+            ti._S = [full._S[i] for i in order] + [np.zeros((1, 1))]
+            ti.n_axes = full.n_axes - 1
+            ti.coords = [full.coords[i] for i in order if i < full.n_axes]
+            ti.contracted = k
+            # x cells where the full table is complete: there the full kernel takes its
+            # weighted-sum path, which the contracted table reproduces; elsewhere it uses
+            # valid-run splines and the caller must use the full interpolator
+            fin = np.isfinite(full.Z).all(axis=(0, 1, 2, 4)) & np.isfinite(full.D).all(
+                axis=(0, 1, 2, 4))
+            ti.complete_cells = fin[:-1] & fin[1:]
+            self._sliced[key] = ti
+        return ti
 
 
 def _kind(layered: bool, base: str) -> str:
@@ -38,7 +109,7 @@ class LibraryCurves:
 
     def __init__(self, lib):
         self.lib = lib
-        self._ti: dict[str, Any] = {}
+        self._plans: dict[tuple, _TablePlan] = {}
 
     def has(self, model: str, layered: bool = False, base: str = "bonded") -> bool:
         return self.lib.has_table(model, _kind(layered, base))
@@ -54,53 +125,70 @@ class LibraryCurves:
         ax = t.spec.axis("shape")
         return None if ax is None else np.array(ax.values)
 
-    def _interpolator(self, t):
-        from labqc.library.interp import TableInterpolator
-
-        tid = t.spec.table_id
-        if tid not in self._ti:
-            self._ti[tid] = TableInterpolator([a.coords for a in t.spec.axes[:-1]],
-                                              t.spec.axes[-1].coords, t.responses)
-        return self._ti[tid]
+    def _plan(self, model: str, layered: bool, base: str) -> _TablePlan:
+        key = (model, layered, base)
+        plan = self._plans.get(key)
+        if plan is None:
+            plan = _TablePlan(self.lib.table(model, chi=1.0 if layered else 0.0, base=base))
+            self._plans[key] = plan
+        return plan
 
     def responses(self, model: str, shape, Pi_tau_theta, chi=0.0, nu=0.0, base="bonded",
-                  layered: bool = False) -> dict[str, Any]:
+                  layered: bool = False, errors=RESPONSES, with_status: bool = True
+                  ) -> dict[str, Any]:
         """Responses at query points inside the table's ranges; see :meth:`SimulationCurves`.
 
         The same interpolation and error estimate as :meth:`MasterCurveLibrary.lookup` (the
         library's :class:`~labqc.library.interp.TableInterpolator` on the table's nodes and
         its per-cell error plus the table tolerance), without the lookup's per-call
-        validation (the caller keeps queries in range); points without a value are passed to
-        ``lookup`` for their status (no rebound, ...). Tested equal to ``lookup``.
+        validation (the caller keeps queries in range; values outside are clamped to the
+        table); points without a value are passed to ``lookup`` for their status (no rebound,
+        ...). Tested equal to ``lookup`` to the last bit. ``errors`` names the responses whose
+        error estimate is wanted (all by default; the others are left out of ``error``);
+        ``with_status=False`` skips the status of points without a value (``status`` is
+        None; ``ok`` is still given).
         """
-        from labqc.library.grid import to_coord
-
-        model = check_model(model)
+        plan = self._plan(model if model in SHAPE_KEYS else check_model(model), bool(layered),
+                          base)
         x = np.atleast_1d(np.asarray(Pi_tau_theta, float)).ravel()
-        t = self.lib.table(model, chi=1.0 if layered else 0.0, base=base)
-        spec = t.spec
         given = {"Pi_tau_theta": x, "shape": shape, "chi": chi, "nu": nu}
         coords = []
-        for ax in spec.axes:
-            v = np.broadcast_to(np.asarray(given[ax.name], float), x.shape)
-            v = np.clip(v, ax.values[0], ax.values[-1])
-            coords.append(to_coord(v, ax.coordinate))
-        res = self._interpolator(t)(coords[:-1], coords[-1])
-        cells = []
-        for ax, c in zip(spec.axes, coords, strict=True):
-            nodes = ax.coords
-            if nodes.size < 2:
-                cells.append(np.zeros(x.size, dtype=int))
-            else:
+        for name, lo, hi, coordinate in plan.axes:
+            v = np.clip(np.asarray(given[name], float), lo, hi)
+            if v.shape != x.shape:
+                v = np.broadcast_to(v, x.shape)
+            coords.append(to_coord(v, coordinate))
+        sl = None
+        if layered and np.ndim(nu) == 0:
+            sl = plan.sliced("nu", float(coords[[a[0] for a in plan.axes].index("nu")].flat[0]))
+        if sl is None:
+            res = plan.interp(coords[:-1], coords[-1])
+        else:
+            smooth = [c for i, c in enumerate(coords[:-1]) if i != sl.contracted]
+            res = sl(smooth, coords[-1])
+            xn = plan.nodes[-1]
+            ix = np.clip(np.searchsorted(xn, coords[-1], side="right") - 1, 0, xn.size - 2)
+            miss = ~sl.complete_cells[ix]
+            if miss.any():  # missing nodes in the stencil: the full valid-run interpolation
+                full = plan.interp([c[miss] for c in coords[:-1]], coords[-1][miss])
+                for k in res:
+                    res[k][miss] = full[k]
+        flat = np.zeros(x.size, dtype=np.intp)
+        for nodes, stride, c in zip(plan.nodes, plan.strides, coords, strict=True):
+            if nodes.size >= 2:
                 j = np.searchsorted(nodes, c, side="right") - 1
-                cells.append(np.clip(j, 0, nodes.size - 2))
-        cell = tuple(cells)
+                flat += np.clip(j, 0, nodes.size - 2) * stride
         out = {k: np.asarray(res[k], float) for k in RESPONSES}
-        out["error"] = {k: np.where(np.isfinite(out[k]), t.error[k][cell] + spec.tol *
-                                    np.abs(out[k]), np.nan) for k in RESPONSES}
+        err = {}
+        for k in errors:
+            v = out[k]
+            err[k] = np.where(np.isfinite(v), plan.error[k][flat] + plan.tol * np.abs(v), np.nan)
+        out["error"] = err
         ok = np.isfinite(out["Pi_u"]) & np.isfinite(out["Pi_rest"])
-        status = np.full(x.size, "ok", dtype=object)
-        if not ok.all():
+        if ok.all() or not with_status:
+            status = np.where(ok, "ok", "unavailable") if with_status else None
+        else:
+            status = np.full(x.size, "ok", dtype=object)
             bad = ~ok
             sub = {k: np.broadcast_to(np.asarray(given[k], float), x.shape)[bad]
                    for k in ("shape", "chi", "nu")}
@@ -109,8 +197,9 @@ class LibraryCurves:
                                 nu=sub["nu"] if layered else 0.0, base=base)
             status[bad] = np.atleast_1d(np.asarray(r["status"]))
             status[bad & (status == "ok")] = "unavailable"
+            status = status.astype(str)
         out["ok"] = ok
-        out["status"] = status.astype(str)
+        out["status"] = status
         return out
 
     def describe(self) -> dict[str, Any]:
@@ -165,8 +254,11 @@ class SimulationCurves:
         return from_coord(cs, SHAPE_COORDINATE[model])
 
     def responses(self, model: str, shape, Pi_tau_theta, chi=0.0, nu=0.0, base="bonded",
-                  layered: bool = False) -> dict[str, Any]:
-        """Responses at every query point, each by one simulation.
+                  layered: bool = False, errors=RESPONSES, with_status: bool = True
+                  ) -> dict[str, Any]:
+        """Responses at every query point, each by one simulation (``errors`` and
+        ``with_status`` are accepted
+        for the interface of :meth:`LibraryCurves.responses`; all errors are returned).
 
         Returns a dict with arrays ``Pi_u``, ``Pi_rest``, ``Pi_a``, ``t_u_theta``,
         ``t_a_theta``, ``t_contact_theta``, ``error`` (dict of absolute errors, tol·|value|),

@@ -108,7 +108,7 @@ class LibrarySettings:
     correction_tol: float = 1e-3
     contradiction_sigma: float = 5.0
     tension_sigma: float = 3.0
-    range_slack: float = 1e-6
+    range_slack: float = 1e-4
     scan_screen: float = 1e3
     scan_screen_factor: float = 30.0
 
@@ -172,6 +172,8 @@ class _Problem:
         self.sigma = np.sqrt(self.sig_meas ** 2 + (self.model_error * self.meas) ** 2)
         self.n_eval = 0
         self.n_polish_calls = 0
+        self._err_keys = tuple(dict.fromkeys(_MAP[f][0] for f in self.features))
+        self._memo: dict[tuple, dict] = {}
 
     # -- predictions ---------------------------------------------------------------------
     def _unpack(self, Q):
@@ -181,17 +183,41 @@ class _Problem:
         s = self.spec.from_c(Q[:, 1]) if self.spec.shape_key is not None else None
         return Q, E, s, tau
 
-    def predict(self, Q, with_corr: bool = True) -> dict:
-        """Predicted features (m, n_imp, n_f), their library errors, range excess, ok."""
+    def predict(self, Q, with_corr: bool = True, full: bool = True) -> dict:
+        """Predicted features (m, n_imp, n_f), their library errors, range excess, ok.
+
+        ``full=False`` returns only ``pred``, ``ok`` and ``excess`` (what the residual rows
+        need; no error estimates, responses or status are assembled). The last few results
+        are remembered (the same point is asked for by several checks); callers must not
+        modify the returned arrays.
+        """
+        Q = np.atleast_2d(np.asarray(Q, float))
+        key = (Q.tobytes(), Q.shape, bool(with_corr), self.corr.tobytes())
+        hit = self._memo.get(key + (True,)) or (None if full else self._memo.get(key + (False,)))
+        if hit is not None:
+            return hit
+        out = self._predict(Q, with_corr, full)
+        if len(self._memo) >= 16:
+            self._memo.clear()
+        self._memo[key + (bool(full),)] = out
+        return out
+
+    def _predict(self, Q, with_corr: bool, full: bool) -> dict:
         Q, E, s, tau = self._unpack(Q)
         m, n_i = Q.shape[0], len(self.impacts)
-        fac = E ** -0.4
-        P = tau[:, None] / (self.scales1["theta"][None, :] * fac[:, None])  # (m, n_i)
+        fac = (E ** -0.4)[:, None]
+        theta = self.scales1["theta"][None, :] * fac
+        P = tau[:, None] / theta  # (m, n_i)
         lo, hi = self.ranges["Pi_tau_theta"]
-        lp = np.log10(P)
-        excess = np.maximum(math.log10(lo) - lp, 0.0) + np.maximum(lp - math.log10(hi), 0.0)
-        Pc = np.clip(P, lo, hi)
-        u_el = self.scales1["u_el"][None, :] * fac[:, None]
+        if P.min() >= lo and P.max() <= hi:
+            excess = np.zeros(P.shape)
+            Pc = P
+        else:
+            lp = np.log10(P)
+            excess = (np.maximum(math.log10(lo) - lp, 0.0)
+                      + np.maximum(lp - math.log10(hi), 0.0))
+            Pc = np.clip(P, lo, hi)
+        u_el = self.scales1["u_el"][None, :] * fac
         if self.layered:
             chi = np.sqrt(self.setup.R * u_el) / self.setup.thickness
             c_lo, c_hi = self.ranges["chi"]
@@ -203,25 +229,29 @@ class _Problem:
         shape = None
         if s is not None:
             s_lo, s_hi = self.ranges["shape"]
-            shape = np.clip(np.repeat(s[:, None], n_i, axis=1), s_lo, s_hi)
-        r = self.curves.responses(self.spec.name, None if shape is None else shape.ravel(),
-                                  Pc.ravel(), chic.ravel(), self.nu, self.base, self.layered)
+            shape = np.clip(np.repeat(s[:, None], n_i, axis=1), s_lo, s_hi).ravel()
+        r = self.curves.responses(self.spec.name, shape, Pc.ravel(), chic.ravel(), self.nu,
+                                  self.base, self.layered,
+                                  errors=self._err_keys if full else (), with_status=full)
         self.n_eval += P.size
-        scale = {"u_el": u_el, "theta": self.scales1["theta"][None, :] * fac[:, None],
-                 "a_el": self.scales1["a_el"][None, :] / fac[:, None],
-                 "V": np.broadcast_to(self.scales1["V"][None, :], (m, n_i))}
+        scale = {"u_el": u_el, "theta": theta, "a_el": self.scales1["a_el"][None, :] / fac,
+                 "V": self.scales1["V"][None, :]}
         n_f = len(self.features)
         pred = np.empty((m, n_i, n_f))
-        err = np.empty((m, n_i, n_f))
         for j, f in enumerate(self.features):
             key, sc, _ = _MAP[f]
             pred[:, :, j] = r[key].reshape(m, n_i) * scale[sc]
-            err[:, :, j] = r["error"][key].reshape(m, n_i) * scale[sc]
         if with_corr:
-            pred = pred + self.corr[None, :, :]
-        ok = r["ok"].reshape(m, n_i) & np.all(np.isfinite(pred), axis=2)
+            pred += self.corr[None, :, :]
+        ok = r["ok"].reshape(m, n_i) & np.isfinite(pred).all(axis=2)
+        if not full:
+            return {"pred": pred, "ok": ok, "excess": excess}
+        err = np.empty((m, n_i, n_f))
+        for j, f in enumerate(self.features):
+            key, sc, _ = _MAP[f]
+            err[:, :, j] = r["error"][key].reshape(m, n_i) * scale[sc]
         return {"pred": pred, "err": err, "excess": excess, "ok": ok, "Pi": P, "chi": chi,
-                "u_el": u_el, "theta": scale["theta"], "a_el": scale["a_el"],
+                "u_el": u_el, "theta": theta, "a_el": scale["a_el"],
                 "resp": {k: v.reshape(m, n_i) for k, v in r.items()
                          if k not in ("error", "ok", "status")},
                 "status": np.asarray(r["status"]).reshape(m, n_i)}
@@ -234,7 +264,7 @@ class _Problem:
 
     def rows(self, Q, sigma=None, penalties: bool = True) -> np.ndarray:
         """Residual rows (m, n_res): features, priors and (optionally) range penalties."""
-        p = self.predict(Q)
+        p = self.predict(Q, full=False)
         sig = self.sigma if sigma is None else sigma
         m = p["pred"].shape[0]
         rf = (p["pred"] - self.meas[None]) / sig[None]
@@ -387,28 +417,42 @@ def _bounds(pb: _Problem, q0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def levenberg_marquardt(rows, q0, lo, hi, max_iter: int = 50, xtol: float = 1e-10,
-                        stop=None):
+                        stop=None, gn_tol: float = 1e-4):
     """Bounded Levenberg-Marquardt on a vectorised residual function.
 
     ``rows(Q)`` returns the residual rows for parameter rows ``Q``; every trial point is
     evaluated together with its central-difference Jacobian in one call (one batch of master
     curve look-ups). Parameters at a bound whose descent direction points outward are held
     there (active set); the other steps are projected onto the box [lo, hi]. ``stop(q)``, if
-    given, ends the iteration early (e.g. when it reaches a solution already found).
+    given, ends the iteration early (e.g. when it reaches a solution already found); so does
+    a Gauss-Newton prediction of the remaining misfit decrease below ``gn_tol`` (0: off).
     Returns (q, cost, n_calls).
     """
     q = np.clip(np.asarray(q0, float), lo, hi)
     n = q.size
 
-    def evaluate(qq):
-        h = 1e-6 * np.maximum(1.0, np.abs(qq))
-        R = rows(np.concatenate([qq[None], qq + np.diag(h), qq - np.diag(h)]))
-        return R[0], ((R[1:n + 1] - R[n + 1:]) / (2 * h[:, None])).T
+    def evaluate(qs):
+        """Residuals and forward-difference Jacobians at the trial points ``qs`` (k, n),
+        in one batch (steps of 1e-6: the curves are piecewise cubic, so the difference is
+        accurate to ~1e-6 relative, ample for the steps; the covariance uses central
+        differences)."""
+        k = qs.shape[0]
+        H = 1e-6 * np.maximum(1.0, np.abs(qs))  # (k, n)
+        Q = np.concatenate([qs, (qs[:, None, :] + H[:, :, None] * np.eye(n)).reshape(-1, n)])
+        R = rows(Q)
+        R0 = R[:k]
+        Rp = R[k:].reshape(k, n, -1)
+        Js = np.transpose((Rp - R0[:, None, :]) / H[:, :, None], (0, 2, 1))
+        return R0, Js
 
-    r, J = evaluate(q)
+    R0, Js = evaluate(q[None])
+    r, J = R0[0], Js[0]
     cost = float(r @ r)
     calls = 1
     mu = 1e-3
+    # every iteration tries several damping values in one batch of look-ups (the look-ups
+    # cost little more for 4 points than for 1), so a rejected step costs no extra call
+    factors = np.array([1.0 / 3.0, 2.0, 12.0])
     for _ in range(max_iter):
         g = J.T @ r
         A = J.T @ J
@@ -421,26 +465,45 @@ def levenberg_marquardt(rows, q0, lo, hi, max_iter: int = 50, xtol: float = 1e-1
         Af = A[np.ix_(free, free)]
         gf = g[free]
         D = np.maximum(np.diag(Af), 1e-12 * max(float(np.max(np.diag(Af))), 1e-300))
+        # (Af + mu·diag(D))⁻¹ for every mu from one eigendecomposition of the scaled matrix
+        ds = np.sqrt(D)
+        try:
+            w, V = np.linalg.eigh(Af / np.outer(ds, ds))
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(w)):
+            break
+        b = V.T @ (gf / ds)
+        if gn_tol > 0:
+            # the Gauss-Newton model predicts what is left to gain in the free parameters:
+            # below gn_tol·(1 + chi2) (a parameter change of ~sqrt(gn_tol) standard
+            # uncertainties) another iteration is not worth its look-ups
+            left = float(np.sum(b * b / np.maximum(w, 1e-12)))
+            if 0.0 <= left < gn_tol * (1.0 + cost):
+                break
         accepted = False
         while mu < 1e12:
-            try:
-                sf = np.linalg.solve(Af + mu * np.diag(D), -gf)
-            except np.linalg.LinAlgError:
-                mu *= 4.0
+            mus = [max(mu * f, 1e-12) for f in factors]
+            steps = np.zeros((len(mus), n))
+            for i_, m_ in enumerate(mus):
+                steps[i_, free] = -(V @ (b / (w + m_))) / ds
+            trials = list(np.clip(q[None] + steps, lo, hi))
+            if not trials:
+                mu *= 64.0
                 continue
-            step = np.zeros(n)
-            step[free] = sf
-            qn = np.clip(q + step, lo, hi)
-            if np.all(np.abs(qn - q) <= xtol * np.maximum(1.0, np.abs(q))):
+            if np.all(np.abs(trials[0] - q) <= xtol * np.maximum(1.0, np.abs(q))):
                 return q, cost, calls
-            rn, Jn = evaluate(qn)
+            R0, Js = evaluate(np.array(trials))
             calls += 1
-            cn = float(rn @ rn)
-            if np.isfinite(cn) and cn < cost:
+            cs = np.einsum("ij,ij->i", R0, R0)
+            cs = np.where(np.isfinite(cs), cs, np.inf)
+            b_ = int(np.argmin(cs))
+            if cs[b_] < cost:
                 accepted = True
-                mu = max(mu / 3.0, 1e-12)
+                qn, rn, Jn, cn = trials[b_], R0[b_], Js[b_], float(cs[b_])
+                mu = max(mus[b_], 1e-12)
                 break
-            mu *= 4.0
+            mu = mus[-1] * 4.0
         if not accepted:
             break
         # a misfit change of 1e-9 (chi2 units) is statistically meaningless
@@ -758,14 +821,19 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
     scan_rejected = [(q0, c2) for q0, c2 in starts if c2 > screen]
     corr_info: dict = {"applied": [], "what": []}
     t_corr = 0.0
+    # the corrections (rail friction, exact sphere, finite specimen by simulation) change
+    # slowly with the material: computed at the best scan point (an uncorrected polish can
+    # run to a bound of a weakly determined parameter and stay there), then checked at the
+    # selected solution below, and the polish repeated if they changed
+    q_at = None
     if settings.corrections:
-        # the corrections change slowly with the material: computed at the best scan point,
-        # checked (and the polish repeated) at the selected solution below
         t_c = time.perf_counter()
         corr, notes, corr_info = _corrections(pb, polish_starts[0], settings.correction_tol)
         t_corr += time.perf_counter() - t_c
         warnings += notes
         pb.corr = corr
+        corr_info["rounds"] = 1
+        q_at = polish_starts[0]
     sols: list[np.ndarray] = []
     for q0 in polish_starts:
         try:
@@ -775,14 +843,25 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
         if not any(_same(pb, q, s_) for s_ in sols):
             sols.append(q)
     if settings.corrections and sols and np.any(pb.corr != 0):
-        chis = [pb.chi2(q) for q in sols]
-        best = int(np.argmin(chis))
-        t_c = time.perf_counter()
-        corr, notes, info = _corrections(pb, sols[best], settings.correction_tol)
-        t_corr += time.perf_counter() - t_c
-        if np.max(np.abs(corr - pb.corr) / pb.sigma) > 0.05:
-            pb.corr = corr
+        for _round in range(1, 3):
+            chis = [pb.chi2(q) for q in sols]
+            best = int(np.argmin(chis))
+            if q_at is not None:
+                # a correction varies with the material about as the feature itself: if it
+                # times the parameters' move (in log) is below 5 % of the feature
+                # uncertainty, recomputing it would not change the result
+                move = float(np.max(np.abs(sols[best] - q_at)))
+                if float(np.max(np.abs(pb.corr) / pb.sigma)) * move <= 0.05:
+                    break
+            t_c = time.perf_counter()
+            corr, notes, info = _corrections(pb, sols[best], settings.correction_tol)
+            t_corr += time.perf_counter() - t_c
+            if np.max(np.abs(corr - pb.corr) / pb.sigma) <= 0.05:
+                break
             corr_info = info
+            corr_info["rounds"] = _round + 1
+            q_at = sols[best]
+            pb.corr = corr
             window = chis[best] + 10.0 * max(settings.keep_delta_chi2, 1.0)
             new: list[np.ndarray] = []
             for k, q in enumerate(sols):
