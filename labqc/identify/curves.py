@@ -88,6 +88,7 @@ class _TablePlan:
             ti.n_axes = full.n_axes - 1
             ti.coords = [full.coords[i] for i in order if i < full.n_axes]
             ti.contracted = k
+            ti._transpose()
             # x cells where the full table is complete: there the full kernel takes its
             # weighted-sum path, which the contracted table reproduces; elsewhere it uses
             # valid-run splines and the caller must use the full interpolator
@@ -174,10 +175,11 @@ class LibraryCurves:
                 for k in res:
                     res[k][miss] = full[k]
         flat = np.zeros(x.size, dtype=np.intp)
-        for nodes, stride, c in zip(plan.nodes, plan.strides, coords, strict=True):
-            if nodes.size >= 2:
-                j = np.searchsorted(nodes, c, side="right") - 1
-                flat += np.clip(j, 0, nodes.size - 2) * stride
+        if errors:
+            for nodes, stride, c in zip(plan.nodes, plan.strides, coords, strict=True):
+                if nodes.size >= 2:
+                    j = np.searchsorted(nodes, c, side="right") - 1
+                    flat += np.clip(j, 0, nodes.size - 2) * stride
         out = {k: np.asarray(res[k], float) for k in RESPONSES}
         err = {}
         for k in errors:

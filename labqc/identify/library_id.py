@@ -418,24 +418,45 @@ def _bounds(pb: _Problem, q0) -> tuple[np.ndarray, np.ndarray]:
 
 def levenberg_marquardt(rows, q0, lo, hi, max_iter: int = 50, xtol: float = 1e-10,
                         stop=None, gn_tol: float = 1e-4):
-    """Bounded Levenberg-Marquardt on a vectorised residual function.
+    """Bounded Levenberg-Marquardt on a vectorised residual function (one start).
 
-    ``rows(Q)`` returns the residual rows for parameter rows ``Q``; every trial point is
-    evaluated together with its central-difference Jacobian in one call (one batch of master
-    curve look-ups). Parameters at a bound whose descent direction points outward are held
-    there (active set); the other steps are projected onto the box [lo, hi]. ``stop(q)``, if
-    given, ends the iteration early (e.g. when it reaches a solution already found); so does
-    a Gauss-Newton prediction of the remaining misfit decrease below ``gn_tol`` (0: off).
-    Returns (q, cost, n_calls).
+    See :func:`levenberg_marquardt_many`; ``stop(q)``, if given, ends the iteration early
+    (e.g. when it reaches a solution already found). Returns (q, cost, n_calls).
     """
-    q = np.clip(np.asarray(q0, float), lo, hi)
-    n = q.size
+    out, calls = levenberg_marquardt_many(rows, [q0], [lo], [hi], max_iter=max_iter,
+                                          xtol=xtol, gn_tol=gn_tol,
+                                          stops=None if stop is None else [stop])
+    return out[0][0], out[0][1], calls
+
+
+def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: float = 1e-10,
+                             gn_tol: float = 1e-4, stops=None):
+    """Bounded Levenberg-Marquardt from several starts at once, on a vectorised residual
+    function.
+
+    ``rows(Q)`` returns the residual rows for parameter rows ``Q``. Each iteration of every
+    start tries three damping values, each with its forward-difference Jacobian, and all
+    starts' trial points go into one call of ``rows`` (one batch of master-curve look-ups:
+    their cost is mostly per call, not per point), so neither a rejected step nor another
+    start costs an extra call. The steps for every damping value come from one
+    eigendecomposition of the scaled normal matrix. Parameters at a bound whose descent
+    direction points outward are held there (active set); the other steps are projected
+    onto the box [lo, hi]. A start stops when its step or misfit change is negligible, when
+    the Gauss-Newton model predicts less than ``gn_tol``·(1 + chi2) left to gain (a
+    parameter change of ~sqrt(gn_tol) standard uncertainties; 0: off), or when its
+    ``stops[i](q)`` says so. Returns ([(q, cost), ...], n_calls).
+    """
+    starts = [np.clip(np.asarray(q0, float), lo_, hi_)
+              for q0, lo_, hi_ in zip(q0s, los, his, strict=True)]
+    if not starts:
+        return [], 0
+    n = starts[0].size
+    factors = np.array([1.0 / 3.0, 2.0, 12.0])
 
     def evaluate(qs):
-        """Residuals and forward-difference Jacobians at the trial points ``qs`` (k, n),
-        in one batch (steps of 1e-6: the curves are piecewise cubic, so the difference is
-        accurate to ~1e-6 relative, ample for the steps; the covariance uses central
-        differences)."""
+        """Residuals and forward-difference Jacobians at the trial points ``qs`` (k, n)
+        (steps of 1e-6: the curves are piecewise cubic, so the difference is accurate to
+        ~1e-6 relative, ample for the steps; the covariance uses central differences)."""
         k = qs.shape[0]
         H = 1e-6 * np.maximum(1.0, np.abs(qs))  # (k, n)
         Q = np.concatenate([qs, (qs[:, None, :] + H[:, :, None] * np.eye(n)).reshape(-1, n)])
@@ -445,74 +466,88 @@ def levenberg_marquardt(rows, q0, lo, hi, max_iter: int = 50, xtol: float = 1e-1
         Js = np.transpose((Rp - R0[:, None, :]) / H[:, :, None], (0, 2, 1))
         return R0, Js
 
-    R0, Js = evaluate(q[None])
-    r, J = R0[0], Js[0]
-    cost = float(r @ r)
+    R0, Js = evaluate(np.array(starts))
     calls = 1
-    mu = 1e-3
-    # every iteration tries several damping values in one batch of look-ups (the look-ups
-    # cost little more for 4 points than for 1), so a rejected step costs no extra call
-    factors = np.array([1.0 / 3.0, 2.0, 12.0])
-    for _ in range(max_iter):
+    st = []
+    for i, q in enumerate(starts):
+        st.append({"q": q, "lo": np.asarray(los[i], float), "hi": np.asarray(his[i], float),
+                   "r": R0[i], "J": Js[i], "cost": float(R0[i] @ R0[i]), "mu": 1e-3,
+                   "it": 0, "active": True, "model": None,
+                   "stop": None if stops is None else stops[i]})
+
+    def model(S):
+        """Free set and eigendecomposition at the current point; None: converged."""
+        q, lo, hi, r, J = S["q"], S["lo"], S["hi"], S["r"], S["J"]
         g = J.T @ r
-        A = J.T @ J
         span = np.maximum(hi - lo, 1e-300)
-        at_lo = (q - lo <= 1e-12 * span) & (g > 0)
-        at_hi = (hi - q <= 1e-12 * span) & (g < 0)
-        free = ~(at_lo | at_hi)
+        free = ~(((q - lo <= 1e-12 * span) & (g > 0)) | ((hi - q <= 1e-12 * span) & (g < 0)))
         if not free.any():
-            break
-        Af = A[np.ix_(free, free)]
-        gf = g[free]
+            return None
+        Af = (J.T @ J)[np.ix_(free, free)]
         D = np.maximum(np.diag(Af), 1e-12 * max(float(np.max(np.diag(Af))), 1e-300))
-        # (Af + mu·diag(D))⁻¹ for every mu from one eigendecomposition of the scaled matrix
         ds = np.sqrt(D)
         try:
             w, V = np.linalg.eigh(Af / np.outer(ds, ds))
         except np.linalg.LinAlgError:
-            break
+            return None
         if not np.all(np.isfinite(w)):
-            break
-        b = V.T @ (gf / ds)
-        if gn_tol > 0:
-            # the Gauss-Newton model predicts what is left to gain in the free parameters:
-            # below gn_tol·(1 + chi2) (a parameter change of ~sqrt(gn_tol) standard
-            # uncertainties) another iteration is not worth its look-ups
-            left = float(np.sum(b * b / np.maximum(w, 1e-12)))
-            if 0.0 <= left < gn_tol * (1.0 + cost):
-                break
-        accepted = False
-        while mu < 1e12:
-            mus = [max(mu * f, 1e-12) for f in factors]
+            return None
+        b = V.T @ (g[free] / ds)
+        if gn_tol > 0 and 0.0 <= float(np.sum(b * b / np.maximum(w, 1e-12))) < gn_tol * (
+                1.0 + S["cost"]):
+            return None
+        return free, ds, w, V, b
+
+    for _ in range(4 * max_iter):
+        trials, owners, mus_all = [], [], []
+        for k, S in enumerate(st):
+            if not S["active"]:
+                continue
+            if S["model"] is None:
+                S["model"] = model(S)
+                if S["model"] is None:
+                    S["active"] = False
+                    continue
+            free, ds, w, V, b = S["model"]
+            q = S["q"]
+            mus = [max(S["mu"] * f, 1e-12) for f in factors]
             steps = np.zeros((len(mus), n))
             for i_, m_ in enumerate(mus):
                 steps[i_, free] = -(V @ (b / (w + m_))) / ds
-            trials = list(np.clip(q[None] + steps, lo, hi))
-            if not trials:
-                mu *= 64.0
+            tq = np.clip(q[None] + steps, S["lo"], S["hi"])
+            if np.all(np.abs(tq[0] - q) <= xtol * np.maximum(1.0, np.abs(q))):
+                S["active"] = False
                 continue
-            if np.all(np.abs(trials[0] - q) <= xtol * np.maximum(1.0, np.abs(q))):
-                return q, cost, calls
-            R0, Js = evaluate(np.array(trials))
-            calls += 1
-            cs = np.einsum("ij,ij->i", R0, R0)
-            cs = np.where(np.isfinite(cs), cs, np.inf)
-            b_ = int(np.argmin(cs))
-            if cs[b_] < cost:
-                accepted = True
-                qn, rn, Jn, cn = trials[b_], R0[b_], Js[b_], float(cs[b_])
-                mu = max(mus[b_], 1e-12)
-                break
-            mu = mus[-1] * 4.0
-        if not accepted:
+            trials.append(tq)
+            owners.append(k)
+            mus_all.append(mus)
+        if not trials:
             break
-        # a misfit change of 1e-9 (chi2 units) is statistically meaningless
-        done = (cost - cn) <= 1e-12 * cost + 1e-9 or np.all(
-            np.abs(qn - q) <= xtol * np.maximum(1.0, np.abs(q)))
-        q, r, J, cost = qn, rn, Jn, cn
-        if done or (stop is not None and stop(q)):
-            break
-    return q, cost, calls
+        R0, Js = evaluate(np.concatenate(trials))
+        calls += 1
+        cs = np.einsum("ij,ij->i", R0, R0)
+        cs = np.where(np.isfinite(cs), cs, np.inf)
+        m = len(factors)
+        for j, k in enumerate(owners):
+            S = st[k]
+            sl = slice(j * m, (j + 1) * m)
+            c = cs[sl]
+            b_ = int(np.argmin(c))
+            if c[b_] < S["cost"]:
+                qn, cn = trials[j][b_], float(c[b_])
+                # a misfit change of 1e-9 (chi2 units) is statistically meaningless
+                done = (S["cost"] - cn) <= 1e-12 * S["cost"] + 1e-9 or np.all(
+                    np.abs(qn - S["q"]) <= xtol * np.maximum(1.0, np.abs(S["q"])))
+                S.update(q=qn, r=R0[sl][b_], J=Js[sl][b_], cost=cn, mu=mus_all[j][b_],
+                         model=None)
+                S["it"] += 1
+                if done or S["it"] >= max_iter or (S["stop"] is not None and S["stop"](qn)):
+                    S["active"] = False
+            else:
+                S["mu"] = mus_all[j][-1] * 4.0
+                if S["mu"] >= 1e12:
+                    S["active"] = False
+    return [(S["q"], S["cost"]) for S in st], calls
 
 
 def _polish(pb: _Problem, q0: np.ndarray, set_sigma: bool = True, known=(),
@@ -532,6 +567,20 @@ def _polish(pb: _Problem, q0: np.ndarray, set_sigma: bool = True, known=(),
     q, _, calls = levenberg_marquardt(pb.rows, q0, lo, hi, max_iter=max_iter, stop=stop)
     pb.n_polish_calls += calls
     return q
+
+
+def _polish_many(pb: _Problem, q0s, max_iter: int = 50) -> list[np.ndarray]:
+    """Polish several starts together (one batch of look-ups per iteration), with the
+    residual scale fixed at the first (best) start."""
+    q0s = [np.asarray(q, float) for q in q0s]
+    if not q0s:
+        return []
+    bounds = [_bounds(pb, q) for q in q0s]
+    pb.set_sigma(np.clip(q0s[0], *bounds[0]))
+    out, calls = levenberg_marquardt_many(pb.rows, q0s, [b[0] for b in bounds],
+                                          [b[1] for b in bounds], max_iter=max_iter)
+    pb.n_polish_calls += calls
+    return [q for q, _ in out]
 
 
 def _same(pb: _Problem, a, b) -> bool:
@@ -835,11 +884,16 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
         corr_info["rounds"] = 1
         q_at = polish_starts[0]
     sols: list[np.ndarray] = []
-    for q0 in polish_starts:
-        try:
-            q = _polish(pb, q0, known=tuple(sols))
-        except (ValueError, LabqcError):
-            continue
+    try:
+        polished = _polish_many(pb, polish_starts)
+    except (ValueError, LabqcError):  # one start at a time; a failing one is dropped
+        polished = []
+        for q0 in polish_starts:
+            try:
+                polished.append(_polish(pb, q0))
+            except (ValueError, LabqcError):
+                continue
+    for q in polished:
         if not any(_same(pb, q, s_) for s_ in sols):
             sols.append(q)
     if settings.corrections and sols and np.any(pb.corr != 0):
@@ -863,9 +917,11 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
             q_at = sols[best]
             pb.corr = corr
             window = chis[best] + 10.0 * max(settings.keep_delta_chi2, 1.0)
+            near = [k for k in range(len(sols)) if chis[k] <= window]
+            again = dict(zip(near, _polish_many(pb, [sols[k] for k in near]), strict=True))
             new: list[np.ndarray] = []
             for k, q in enumerate(sols):
-                q = _polish(pb, q) if chis[k] <= window else q
+                q = again.get(k, q)
                 if not any(_same(pb, q, s_) for s_ in new):
                     new.append(q)
             sols = new
@@ -971,6 +1027,8 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
         "timing_s": {"scan": t_scan - t_start, "polish": t_polish - t_scan,
                      "total": t_end - t_start},
         "curve_points_evaluated": pb.n_eval, "curve_calls_polish": pb.n_polish_calls,
+        "starts": {"scan_minima": len(starts), "polished": len(polish_starts),
+                   "screened_out": len(scan_rejected)},
         "p_value": pval,
         "residuals": {n: float(v) for n, v in zip(pb.residual_names(),
                                                    pb.rows(q, penalties=False)[0],

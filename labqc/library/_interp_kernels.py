@@ -160,14 +160,17 @@ def _weights(c, S, j, q, w):
 
 @njit(cache=True)
 def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
-    """Interpolate V (n1, n2, n3, nx, R) with x-slopes Dx at the N queries into out (N, R).
+    """Interpolate V (nx, n1, n2, n3, R) with x-slopes Dx at the N queries into out (N, R).
+
+    The x axis comes first so that the nodes a query needs (two x nodes, every node of the
+    smooth axes) lie together in memory.
 
     S1..S3 are the spline slope matrices of the smooth axes (:func:`_slope_matrix`). Where
     every column is valid at the query's x cell, the value is the weighted sum of the
     columns' Hermite values (fast path); otherwise each axis is contracted with a spline
     through the valid run of nodes around the query (:func:`_spline_valid`).
     """
-    n1, n2, n3, nx, R = V.shape
+    nx, n1, n2, n3, R = V.shape
     nmax = max(n1, max(n2, max(n3, 2)))
     P = np.empty((n1, n2, n3, R))
     Q = np.empty((n1, n2, R))
@@ -200,8 +203,8 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
             for b in range(n2):
                 for k in range(n3):
                     for r in range(R):
-                        v = (h00 * V[a, b, k, i, r] + h10 * Dx[a, b, k, i, r]
-                             + h01 * V[a, b, k, i + 1, r] + h11 * Dx[a, b, k, i + 1, r])
+                        v = (h00 * V[i, a, b, k, r] + h10 * Dx[i, a, b, k, r]
+                             + h01 * V[i + 1, a, b, k, r] + h11 * Dx[i + 1, a, b, k, r])
                         P[a, b, k, r] = v
                         if np.isnan(v):
                             finite = False

@@ -158,6 +158,12 @@ class TableInterpolator:
             K._slope_matrix(c, S)
             self._S.append(S)
         self.valid = ~bad
+        self._transpose()
+
+    def _transpose(self) -> None:
+        """The kernel's layout of Z and D: x axis first (see ``_interp``)."""
+        self._Zt = np.ascontiguousarray(np.moveaxis(self.Z, 3, 0))
+        self._Dt = np.ascontiguousarray(np.moveaxis(self.D, 3, 0))
 
     def __call__(self, qcoords, qx) -> dict[str, np.ndarray]:
         """Responses at the query points (already in interpolation coordinates, in range).
@@ -170,7 +176,7 @@ class TableInterpolator:
         qs += [np.zeros(qx.size)] * (3 - len(qs))
         out = np.empty((qx.size, len(self.names)))
         K._interp(self._c[0], self._c[1], self._c[2], self._S[0], self._S[1], self._S[2],
-                  self.x, self.Z, self.D, qs[0], qs[1], qs[2], qx, out)
+                  self.x, self._Zt, self._Dt, qs[0], qs[1], qs[2], qx, out)
         return {name: _untransform(name, out[:, r]) for r, name in enumerate(self.names)}
 
 
