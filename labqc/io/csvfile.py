@@ -141,8 +141,12 @@ def read_trace_csv(path, *, time_column: str | None = None, position_column: str
             if iv is not None:
                 valid[k] = cells[iv] not in ("0", "false", "False", "")
         except (ValueError, IndexError):
+            last = k == n - 1 and not text.endswith("\n")
             raise LabqcError(f"{path}:{lineno}: not a number in {header[it]!r} or "
-                             f"{header[ix]!r}: {delimiter.join(cells)!r}") from None
+                             f"{header[ix]!r}: {delimiter.join(cells)!r}"
+                             + ("; it is the last line and the file does not end with a "
+                                "newline: the file looks truncated (incomplete write?)"
+                                if last else "")) from None
     meta = dict(meta)
     meta.update({"source": str(path), "csv_units": {"time": tu, "position": pu}})
     try:

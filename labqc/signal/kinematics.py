@@ -36,11 +36,19 @@ from labqc.signal.features import (
 from labqc.signal.smoothing import find_gaps, noise_gain, smooth
 from labqc.signal.window import choose_window, odd_window
 
+#: Plausibility limits of an impact record (outside them: ``checks["plausible_scales"]``
+#: false and a warning naming the likely unit error).
+MIN_SAMPLE_RATE = 100.0  # Hz
+V_PLAUSIBLE = (1e-3, 20.0)  # m/s
+MAX_CONTACT_TIME = 5.0  # s
+
 __all__ = ["RigParams", "AnalysisSettings", "ImpactKinematics", "analyse_impact",
            "apply_sensor_calibration"]
 
 #: Running-median length [samples] of the spike / sensor-error filter.
 _SPIKE_FILTER = 15
+#: Threshold of the small-spike filter, in robust noise deviations of the second difference.
+_SPIKE_SIGMA = 12.0
 
 #: Feature keys of the contract (``labqc analyse --json``), in print order.
 CONTRACT_KEYS = ("V", "u_max", "t_u", "a_max", "t_a", "v_final", "t_contact", "restitution",
@@ -295,22 +303,39 @@ def _prepare(trace, s: AnalysisSettings, rig: RigParams) -> _Prepared:
         ok[idx[spk]] = False
         cause[idx[spk]] = 2
         idx = np.flatnonzero(ok)
+        # bursts of 1-3 samples below spike_threshold but far above the noise (a 0.2 mm
+        # spike at the peak moved a_max by 15 %, one before the onset cut the free run)
+        small = idx[_small_spikes(t[idx], x[idx])]
+        n_spk += int(small.size)
+        ok[small] = False
+        cause[small] = 2
+        idx = np.flatnonzero(ok)
         if idx.size >= 2:
             jump = np.abs(np.diff(x[idx])) > s.spike_threshold * np.diff(idx)
             if jump.any():
                 j = int(np.argmax(jump))
                 a, b = int(idx[j]), int(idx[j + 1])
+                step = float(np.median(np.abs(np.diff(x[idx])) / np.diff(idx)))
+                cause = ("sensor error values, out of range or dropouts" if step <=
+                         s.spike_threshold else
+                         f"the typical step is {step:.3g} m per sample, i.e. the whole trace "
+                         f"moves that fast: are the positions in mm or µm (position_mm header "
+                         f"or --position-unit mm)?")
                 raise LabqcError(
                     f"the position jumps from {x[a]:.6g} m to {x[b]:.6g} m between t="
                     f"{t[a]:.6g} s and t={t[b]:.6g} s (more than spike_threshold="
-                    f"{s.spike_threshold:g} m per sample): sensor error values, out of range "
-                    f"or dropouts"
+                    f"{s.spike_threshold:g} m per sample): {cause}"
                 )
     idx = np.flatnonzero(ok)
     if idx.size < 3 * s.min_free_samples:
         what = []
         if n_oor:
-            what.append(f"{n_oor} outside the sensor's measuring range")
+            lo, hi = rig.position_range
+            xf = x[np.isfinite(x)]
+            what.append(f"{n_oor} outside the sensor's measuring range {lo:.4g}..{hi:.4g} m"
+                        + (f", the positions span {np.min(xf):.4g}..{np.max(xf):.4g} m: check "
+                           "the sign, the units (mm?) and the calibration" if
+                           n_oor == int(np.sum(np.isfinite(x))) else ""))
         if n_spk:
             what.append(f"{n_spk} sensor error values/spikes")
         raise LabqcError(
@@ -372,6 +397,62 @@ def _prepare(trace, s: AnalysisSettings, rig: RigParams) -> _Prepared:
             )
     return _Prepared(t=t, x=x, ok=ok, dt=dt, n_spikes=n_spk, n_out_of_range=n_oor,
                      gaps=gaps)
+
+
+def _small_spikes(tv: np.ndarray, xv: np.ndarray) -> np.ndarray:
+    """Indices of short outlier bursts (1 to 3 samples) among the valid samples ``(tv, xv)``.
+
+    The second divided difference of the samples (an acceleration, scaled to a position by
+    the median step squared) is compared with its running median of 9, which follows the
+    motion, steps of the acceleration at contact onset and separation included (a median
+    keeps monotone runs and steps exactly). A burst of L samples offset by h leaves the
+    residual template (h, -2h, h) for L = 1, (h, -h, -h, h) for L = 2 and
+    (h, -h, 0, -h, h) for L = 3; a real motion does not alternate in sign like that. A burst
+    is flagged where the least-squares template amplitude exceeds ``_SPIKE_SIGMA`` robust
+    noise deviations of the residual and half the largest |median| (the peak deceleration:
+    this floor keeps noise-free traces safe), the template explains at least 80 % of the
+    residual's energy in its window, and the samples just outside it are quiet.
+    """
+    n = xv.size
+    out = np.zeros(0, dtype=np.intp)
+    if n < 13:
+        return out
+    from numpy.lib.stride_tricks import sliding_window_view
+    from scipy.ndimage import median_filter
+
+    h = np.diff(tv)
+    slope = np.diff(xv) / h
+    d2 = 2.0 * np.diff(slope) / (tv[2:] - tv[:-2]) * float(np.median(h)) ** 2
+    med = median_filter(d2, size=9, mode="nearest")
+    r = d2 - med
+    sig = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    thr = max(_SPIKE_SIGMA * sig, 0.5 * float(np.max(np.abs(med))))
+    if not thr > 0:
+        return out
+    found = []  # (amplitude, first sample, length)
+    for tpl in (np.array([1.0, -2.0, 1.0]), np.array([1.0, -1.0, -1.0, 1.0]),
+                np.array([1.0, -1.0, 0.0, -1.0, 1.0])):
+        w = tpl.size
+        if r.size < w + 2:
+            continue
+        win = sliding_window_view(r, w)  # window k covers r[k .. k+w-1]
+        amp = win @ tpl / float(tpl @ tpl)
+        fit = np.abs(amp) * float(np.max(np.abs(tpl)))
+        res = np.sum((win - amp[:, None] * tpl) ** 2, axis=1)
+        energy = np.sum(win * win, axis=1)
+        k = np.flatnonzero((fit > thr) & (res <= 0.2 * energy))
+        k = k[(k >= 1) & (k + w < r.size)]
+        quiet = (np.abs(r[k - 1]) < 0.5 * np.abs(amp[k])) & (
+            np.abs(r[k + w]) < 0.5 * np.abs(amp[k]))
+        for kk in k[quiet]:
+            # r[kk] belongs to sample kk + 1, the burst is samples kk + 2 .. kk + w - 1
+            found.append((float(abs(amp[kk])), int(kk) + 2, w - 2))
+    taken = np.zeros(n, bool)
+    for _, first, length in sorted(found, reverse=True):
+        sl = slice(first - 1, first + length + 1)  # the burst and a neighbour on each side
+        if not taken[sl].any():
+            taken[first:first + length] = True
+    return np.flatnonzero(taken)
 
 
 def _longest_run(mask: np.ndarray) -> tuple[int, int]:
@@ -495,8 +576,9 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
     if not peak_a > 8.0 * sig_ap:
         raise LabqcError(
             "no contact found: the deceleration at the turning point "
-            f"({peak_a:.3g} m/s²) is within the noise ({sig_ap:.2g} m/s²); the sled "
-            f"stopped without an impact"
+            f"({peak_a:.3g} m/s²) is less than 8x its noise ({sig_ap:.2g} m/s²): either "
+            f"the sled stopped without an impact, or the impact is too weak to be resolved "
+            f"(a slow impact where rail friction dominates: raise V)"
         )
     thr = max(6.0 * sig_ap, 0.02 * peak_a)
     i_on_r = i_pk
@@ -817,6 +899,22 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
     checks["contact_resolved"] = bool((t_sep - t0) / dt >= 10)
     if not checks["contact_resolved"]:
         warnings.append(f"contact lasts only {(t_sep - t0) / dt:.1f} samples: sample faster")
+    # wrong time/position units give a self-consistent but absurd result: flag the scales
+    # no sled impact rig can produce
+    scale_notes = []
+    if 1.0 / dt < MIN_SAMPLE_RATE:
+        scale_notes.append(f"sample rate {1.0 / dt:.3g} Hz is implausibly low for an impact "
+                           f"record (< {MIN_SAMPLE_RATE:g} Hz): are the times in ms (time_ms "
+                           f"header or --time-unit ms)?")
+    if not V_PLAUSIBLE[0] <= V <= V_PLAUSIBLE[1]:
+        scale_notes.append(f"impact velocity {V:.3g} m/s is outside the plausible "
+                           f"{V_PLAUSIBLE[0]:g}..{V_PLAUSIBLE[1]:g} m/s of a sled impact: "
+                           f"check the time and position units")
+    if t_sep - t0 > MAX_CONTACT_TIME:
+        scale_notes.append(f"contact time {t_sep - t0:.3g} s exceeds {MAX_CONTACT_TIME:g} s: "
+                           f"check the time unit")
+    checks["plausible_scales"] = not scale_notes
+    warnings.extend(scale_notes)
 
     prov = {"software": "labqc", "version": __version__, "settings": asdict(s),
             "rig": asdict(rig), "dt": dt, "sample_rate": 1.0 / dt, "n_samples": int(t.size),
