@@ -419,3 +419,19 @@ def test_layer_curve_source_equals_the_library_lookup(model, base):
                                        err_msg=f"{model} {base} nu={nu} {k} err")
         np.testing.assert_array_equal(a["status"], r["status"], err_msg=f"{model} status")
         assert np.isnan(a["Pi_u"]).sum() == np.isnan(r["Pi_u"]).sum()
+
+
+def test_deep_penetration_with_paraboloid_curves_warns(lib):
+    """Stress matrix: at u_max/R > 0.2 the paraboloid master curves are biased for a
+    hemispherical impactor; the identification says so (and how to correct)."""
+    mat = SRKV(E_inf=60e3, gamma=0.9, tau=0.05)
+    imp, r = exact_impact(mat, 0.45)
+    assert imp.u_max / SETUP.R > 0.2
+    idn = identify_library(imp, "SRKV", SETUP, priors=[Prior("Y_eq", 60e3, 600.0)],
+                           library=lib)
+    assert any("shape='sphere'" in w for w in idn.warnings), idn.warnings
+    small, _ = exact_impact(SRKV(E_inf=165e3, gamma=0.97, tau=0.76), 0.2)
+    assert small.u_max / SETUP.R < 0.2
+    idn2 = identify_library(small, "SRKV", SETUP, priors=[Prior("Y_eq", 165e3, 1650.0)],
+                            library=lib)
+    assert not any("shape='sphere'" in w for w in idn2.warnings)

@@ -72,3 +72,27 @@ def test_maxwell_fluid_limit_is_not_ejected():
     with pytest.raises(SimulationError, match="no rebound"):
         simulate(material("MX", E=165e3, tau=0.1 * theta), imp)
     assert check(material("MX", E=165e3, tau=0.5 * theta), imp) is not None
+
+
+def test_deep_penetration_is_flagged():
+    """Stress matrix: an exact-sphere impact into a very soft, fast-relaxing LOG foam
+    penetrates beyond R (u_max/R ≈ 1.3): flagged as not physical; u/R > 0.2 as large strain."""
+    from labqc.materials import LogCreep
+    from labqc.solvers import Impactor, simulate
+    from labqc.solvers.hertz import hertz_scales
+
+    th = hertz_scales(0.025, 6.28, 0.285, 165e3).theta
+    r = simulate(LogCreep(E0=165e3, lam=1.0, tau=1e-4 * th), Impactor(V=0.285, shape="sphere"))
+    assert r.u_max / 0.025 > 1.0
+    assert any("buried" in v for v in r.validity), r.validity
+    r2 = simulate(LogCreep(E0=2e6, lam=1.0, tau=1e-4 * th), Impactor(V=0.285, shape="sphere"))
+    if 0.2 < r2.u_max / 0.025 < 1.0:
+        assert any("large penetration" in v for v in r2.validity), r2.validity
+    assert not any("buried" in v for v in r2.validity)
+
+
+def test_params_from_q_saturates_instead_of_overflowing():
+    from labqc.identify.models import model_spec
+
+    p = model_spec("SLS").params_from_q(np.array([800.0, 0.0, 0.0]))
+    assert p["E0"] == np.inf and np.isfinite(p["tau"])

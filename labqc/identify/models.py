@@ -97,10 +97,11 @@ class ModelSpec:
     def params_from_q(self, q) -> dict[str, float]:
         """q -> parameter dict (constructor names, without nu)."""
         q = np.asarray(q, float)
-        out = {self.modulus_key: float(math.exp(q[0]))}
-        if self.shape_key is not None:
-            out[self.shape_key] = float(self.from_c(q[1]))
-        out["tau"] = float(math.exp(q[-1]))
+        with np.errstate(over="ignore"):  # e^q beyond the float range is inf, not an error
+            out = {self.modulus_key: float(np.exp(q[0]))}
+            if self.shape_key is not None:
+                out[self.shape_key] = float(self.from_c(q[1]))
+            out["tau"] = float(np.exp(q[-1]))
         return out
 
     def material(self, params: dict, nu: float = 0.0):

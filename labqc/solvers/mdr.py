@@ -384,6 +384,12 @@ def _finish(rec, material, impactor, hs, settings) -> ImpactResult:
         "t_contact_theta": t_contact / hs.theta,
     }
     validity = []
+    if u_max >= impactor.R:
+        validity.append(f"u_max/R = {u_max / impactor.R:.3g} >= 1: the hemispherical impactor "
+                        "would be buried; the result is not physical")
+    elif u_max / impactor.R > 0.2:
+        validity.append(f"u_max/R = {u_max / impactor.R:.3g} > 0.2: large penetration, "
+                        "outside small-strain linear viscoelasticity")
     if u_max / impactor.R > 0.1 and impactor.shape == "paraboloid":
         validity.append(f"u_max/R = {u_max / impactor.R:.3g} > 0.1: the paraboloid (Hertz) "
                         "profile departs from the sphere; use shape='sphere'")
