@@ -192,10 +192,20 @@ class _Problem:
         modify the returned arrays.
         """
         Q = np.atleast_2d(np.asarray(Q, float))
-        key = (Q.tobytes(), Q.shape, bool(with_corr), self.corr.tobytes())
-        hit = self._memo.get(key + (True,)) or (None if full else self._memo.get(key + (False,)))
-        if hit is not None:
-            return hit
+        base = (Q.tobytes(), Q.shape, self.corr.tobytes())
+        fulls = (True,) if full else (True, False)
+        for f in fulls:
+            hit = self._memo.get(base + (bool(with_corr), f))
+            if hit is not None:
+                return hit
+        for f in fulls:  # the same point with(out) the corrections: they only shift pred
+            hit = self._memo.get(base + (not with_corr, f))
+            if hit is not None:
+                out = dict(hit)
+                out["pred"] = hit["pred"] + (self.corr if with_corr else -self.corr)[None]
+                self._memo[base + (bool(with_corr), f)] = out
+                return out
+        key = base + (bool(with_corr),)
         out = self._predict(Q, with_corr, full)
         if len(self._memo) >= 16:
             self._memo.clear()
@@ -483,8 +493,11 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
         free = ~(((q - lo <= 1e-12 * span) & (g > 0)) | ((hi - q <= 1e-12 * span) & (g < 0)))
         if not free.any():
             return None
-        Af = (J.T @ J)[np.ix_(free, free)]
-        D = np.maximum(np.diag(Af), 1e-12 * max(float(np.max(np.diag(Af))), 1e-300))
+        A = J.T @ J
+        allfree = bool(free.all())
+        Af = A if allfree else A[np.ix_(free, free)]
+        dA = np.diag(Af)
+        D = np.maximum(dA, 1e-12 * max(float(dA.max()), 1e-300))
         ds = np.sqrt(D)
         try:
             w, V = np.linalg.eigh(Af / np.outer(ds, ds))
@@ -492,11 +505,11 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
             return None
         if not np.all(np.isfinite(w)):
             return None
-        b = V.T @ (g[free] / ds)
+        b = V.T @ ((g if allfree else g[free]) / ds)
         if gn_tol > 0 and 0.0 <= float(np.sum(b * b / np.maximum(w, 1e-12))) < gn_tol * (
                 1.0 + S["cost"]):
             return None
-        return free, ds, w, V, b
+        return (None if allfree else free), ds, w, V, b
 
     for _ in range(4 * max_iter):
         trials, owners, mus_all = [], [], []
@@ -510,10 +523,13 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
                     continue
             free, ds, w, V, b = S["model"]
             q = S["q"]
-            mus = [max(S["mu"] * f, 1e-12) for f in factors]
-            steps = np.zeros((len(mus), n))
-            for i_, m_ in enumerate(mus):
-                steps[i_, free] = -(V @ (b / (w + m_))) / ds
+            mus = np.maximum(S["mu"] * factors, 1e-12)
+            sf = -(V @ (b[:, None] / (w[:, None] + mus[None, :]))).T / ds  # (n_mu, n_free)
+            if free is None:
+                steps = sf
+            else:
+                steps = np.zeros((mus.size, n))
+                steps[:, free] = sf
             tq = np.clip(q[None] + steps, S["lo"], S["hi"])
             if np.all(np.abs(tq[0] - q) <= xtol * np.maximum(1.0, np.abs(q))):
                 S["active"] = False
@@ -538,13 +554,13 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
                 # a misfit change of 1e-9 (chi2 units) is statistically meaningless
                 done = (S["cost"] - cn) <= 1e-12 * S["cost"] + 1e-9 or np.all(
                     np.abs(qn - S["q"]) <= xtol * np.maximum(1.0, np.abs(S["q"])))
-                S.update(q=qn, r=R0[sl][b_], J=Js[sl][b_], cost=cn, mu=mus_all[j][b_],
+                S.update(q=qn, r=R0[sl][b_], J=Js[sl][b_], cost=cn, mu=float(mus_all[j][b_]),
                          model=None)
                 S["it"] += 1
                 if done or S["it"] >= max_iter or (S["stop"] is not None and S["stop"](qn)):
                     S["active"] = False
             else:
-                S["mu"] = mus_all[j][-1] * 4.0
+                S["mu"] = float(mus_all[j][-1]) * 4.0
                 if S["mu"] >= 1e12:
                     S["active"] = False
     return [(S["q"], S["cost"]) for S in st], calls
@@ -769,6 +785,7 @@ def _check_prior(pb: _Problem, q, k: int, settings: LibrarySettings) -> dict:
                    pb.priors[:k] + pb.priors[k + 1:], pb.model_error)
     sub.corr = pb.corr
     sub.sigma = pb.sigma
+    sub._memo = pb._memo  # predictions do not depend on the priors
     try:  # a few steps from the full solution suffice for this diagnostic
         qs = _polish(sub, q, set_sigma=False, max_iter=4)
     except (ValueError, LabqcError):
