@@ -435,3 +435,26 @@ def test_deep_penetration_with_paraboloid_curves_warns(lib):
     idn2 = identify_library(small, "SRKV", SETUP, priors=[Prior("Y_eq", 165e3, 1650.0)],
                             library=lib)
     assert not any("shape='sphere'" in w for w in idn2.warnings)
+
+
+@pytest.mark.parametrize("case", ["MX", "PL"])
+def test_mx_pl_on_a_finite_block_with_the_layer_tables(case):
+    """Pipeline benchmark: MX and PL on a 100 mm block failed with 'chi must be finite'
+    (the closed-form modulus of the scan is NaN at no-rebound nodes, and their status was
+    looked up at NaN chi). The bundled library's layer tables; exact features."""
+    from labqc.materials import PowerLaw
+
+    s = RigSetup(thickness=0.1, radius=0.4)
+    if case == "MX":
+        mat, pri = Maxwell(E=2e6, tau=0.03), []
+    else:
+        mat, pri = PowerLaw(E0=1e6, beta=0.5, tau=0.05), [Prior("beta", 0.5, 0.01)]
+    r = simulate(mat, s.impactor(0.3), s.specimen(), tol=1e-4)
+    imp = ImpactData(V=0.3, u_max=r.u_max, t_u=r.t_u, v_final=r.v_final,
+                     uncertainty={"u_max": 2e-4 * r.u_max, "t_u": 3e-3 * r.t_u,
+                                  "v_final": 1e-3 * r.v_final})
+    idn = identify_library(imp, case, s, priors=pri)
+    assert idn.provenance["layer_table"]
+    for k, v in mat.params.items():
+        if k in idn.parameters and k != "nu":
+            assert abs(idn.parameters[k] / v - 1) < 0.03, (case, k, idn.parameters[k], v)

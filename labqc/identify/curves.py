@@ -191,14 +191,20 @@ class LibraryCurves:
             status = np.where(ok, "ok", "unavailable") if with_status else None
         else:
             status = np.full(x.size, "ok", dtype=object)
-            bad = ~ok
-            sub = {k: np.broadcast_to(np.asarray(given[k], float), x.shape)[bad]
-                   for k in ("shape", "chi", "nu")}
-            r = self.lib.lookup(model, shape=sub["shape"] if SHAPE_KEYS[model] else None,
-                                Pi_tau_theta=x[bad], chi=sub["chi"] if layered else 0.0,
-                                nu=sub["nu"] if layered else 0.0, base=base)
-            status[bad] = np.atleast_1d(np.asarray(r["status"]))
-            status[bad & (status == "ok")] = "unavailable"
+            full = {k: np.broadcast_to(np.asarray(given[k], float), x.shape)
+                    for k in ("shape", "chi", "nu")}
+            finite = np.isfinite(x) & np.isfinite(full["chi"]) & np.isfinite(full["nu"])
+            if SHAPE_KEYS[model]:
+                finite &= np.isfinite(full["shape"])
+            bad = ~ok & finite  # a non-finite query has no status to look up
+            if bad.any():
+                sub = {k: v[bad] for k, v in full.items()}
+                r = self.lib.lookup(model, shape=sub["shape"] if SHAPE_KEYS[model] else None,
+                                    Pi_tau_theta=x[bad], chi=sub["chi"] if layered else 0.0,
+                                    nu=sub["nu"] if layered else 0.0, base=base)
+                status[bad] = np.atleast_1d(np.asarray(r["status"]))
+            status[~ok & ~finite] = "unavailable"
+            status[~ok & (status == "ok")] = "unavailable"
             status = status.astype(str)
         out["ok"] = ok
         out["status"] = status

@@ -391,7 +391,11 @@ def _scan(pb: _Problem, settings: LibrarySettings) -> list[tuple[np.ndarray, flo
                              "features to fix the modulus")
         E = np.ones(Lf.size)
         for _ in range(2 if pb.layered else 1):
-            p = pb.predict(rows_at(E))["pred"][:, :, feats]  # (m, n_i, k) at current E
+            Qe = rows_at(E)
+            fin = np.all(np.isfinite(Qe), axis=1)
+            p = np.full((Lf.size, len(pb.impacts), len(feats)), np.nan)
+            if fin.any():  # (m, n_i, k) at current E; rows without a modulus stay NaN
+                p[fin] = pb.predict(Qe[fin])["pred"][:, :, feats]
             w = 1.0 / (np.maximum(pb.sigma[:, feats], settings.scan_floor *
                                   pb.meas[:, feats])) ** 2
             num = np.nansum(p * pb.meas[None, :, feats] * w[None], axis=(1, 2))
