@@ -356,3 +356,17 @@ def test_bad_timestamps_and_settings(base_trace):
         analyse_impact(tr, smoothness=3)
     with pytest.raises(LabqcError, match="surface reference .* not crossed"):
         analyse_impact(tr, surface_position=0.2)
+
+
+def test_candidate_windows_dense_then_geometric():
+    """All odd windows while there are at most 40 (the rig's 1.2 kHz traces: unchanged), a
+    geometric grid of 40 beyond (fast sampling: the full sweep costs O(n²) in the contact's
+    samples; 84 s at 50 kHz before)."""
+    from labqc.signal.window import candidate_windows
+
+    assert candidate_windows(5, 47) == list(range(5, 48, 2))
+    c = candidate_windows(5, 2001)
+    assert len(c) <= 40 and c[0] == 5 and c[-1] == 2001
+    assert all(k % 2 == 1 for k in c) and c == sorted(set(c))
+    ratios = np.diff(np.log(c[10:]))
+    assert ratios.max() < 1.5 * ratios.min() + 0.05, "roughly geometric"

@@ -34,7 +34,7 @@ from labqc.signal.features import (
     peak_parabola,
 )
 from labqc.signal.smoothing import find_gaps, noise_gain, smooth
-from labqc.signal.window import choose_window, odd_window
+from labqc.signal.window import candidate_windows, choose_window, odd_window
 
 #: Plausibility limits of an impact record (outside them: ``checks["plausible_scales"]``
 #: false and a warning naming the likely unit error).
@@ -824,7 +824,7 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
         choice = None
         rule = "user"
     else:
-        cand = list(range(k_min, max(k_max, k_min) + 1, 2))
+        cand = candidate_windows(k_min, max(k_max, k_min))
         feats = [_features(t, x, ok, k, s, t0, t_sep, x_s) for k in cand]
         sig = [sigma_x * noise_gain(k, s.order, 2) / dt ** 2 for k in cand]
         choice = choose_window(cand, [f["a_max"] for f in feats], sig, s.order)

@@ -26,7 +26,7 @@ from math import factorial
 
 import numpy as np
 
-__all__ = ["WindowChoice", "bias_factor", "choose_window", "odd_window"]
+__all__ = ["WindowChoice", "bias_factor", "candidate_windows", "choose_window", "odd_window"]
 
 #: Windows whose relative deceleration noise is below this enter the bias regression.
 REGRESSION_NOISE = 0.05
@@ -40,6 +40,24 @@ def odd_window(k: float, minimum: int = 3) -> int:
     if k % 2 == 0:
         k += 1
     return max(k, minimum if minimum % 2 else minimum + 1)
+
+
+#: Most candidate windows of the automatic choice: below, every odd window is tried; above
+#: (fast sampling: long contacts in samples), a geometric grid of this many windows.
+MAX_CANDIDATES = 40
+
+
+def candidate_windows(k_min: int, k_max: int, n_max: int = MAX_CANDIDATES) -> list[int]:
+    """Odd candidate windows from ``k_min`` to ``k_max``: all of them if there are at most
+    ``n_max``, else ``n_max`` spaced geometrically (the bias and the noise of the second
+    derivative vary as powers of the window, so a geometric grid resolves the optimum
+    equally well at every scale; the full sweep costs O(n²) in the contact's samples)."""
+    k_min, k_max = int(k_min), max(int(k_max), int(k_min))
+    if (k_max - k_min) // 2 + 1 <= n_max:
+        return list(range(k_min, k_max + 1, 2))
+    g = np.geomspace(k_min, k_max, n_max)
+    out = sorted({min(odd_window(v, k_min), k_max if k_max % 2 else k_max - 1) for v in g})
+    return out
 
 
 def bias_factor(window: int, order: int) -> float:
