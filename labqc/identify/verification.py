@@ -73,6 +73,12 @@ class Verification:
     thresholds: VerificationThresholds
     impacts: list[dict[str, Any]]
     provenance: dict[str, Any] = field(default_factory=dict)
+    #: The re-simulations behind ``impacts``, in impact order: ``(result, conditions)`` with
+    #: ``result`` a ``labqc.solvers.ImpactResult`` (None where the simulation failed) and
+    #: ``conditions = (material, impactor, specimen, tol)``. A caller that needs the same
+    #: simulations (the QC report's overlays) reuses them instead of running them again.
+    #: Not part of :meth:`summary`.
+    simulations: tuple = field(default=(), repr=False, compare=False)
 
     def summary(self) -> dict[str, Any]:
         return {"nrmse_u": self.nrmse_u, "err_u_max": self.err_u_max,
@@ -146,15 +152,19 @@ def verify(material, impacts, setup: RigSetup | None = None, *,
     from labqc.solvers import simulate
 
     rows = []
+    sims = []
     for k, imp in enumerate(imps):
         label = imp.label or f"impact {k + 1}"
         fric = imp.friction_force(setup)
+        conditions = (material, setup.impactor(imp.V, fric), setup.specimen(), tol)
         try:
-            res = simulate(material, setup.impactor(imp.V, fric), setup.specimen(), tol=tol)
+            res = simulate(*conditions[:3], tol=tol)
         except SimulationError as exc:
             rows.append({"label": label, "error": str(exc), "passed": False,
                          **{m: math.nan for m in METRICS}})
+            sims.append((None, conditions))
             continue
+        sims.append((res, conditions))
         d = fric / setup.M
         t, u, _, src = measured_history(imp)
         if t is not None and t.size >= 3:
@@ -188,4 +198,5 @@ def verify(material, impacts, setup: RigSetup | None = None, *,
         passed=not failed, failed=tuple(failed), thresholds=th, impacts=rows,
         provenance={"software": "labqc", "version": __version__, "tol": tol,
                     "material": {"model": material.name, **material.params},
-                    "setup": setup.as_dict()})
+                    "setup": setup.as_dict()},
+        simulations=tuple(sims))

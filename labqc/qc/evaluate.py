@@ -20,6 +20,7 @@ The steps (``docs/guide-qc.md`` explains them for users):
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import math
 import platform
 import sys
@@ -34,7 +35,7 @@ from labqc.qc.lot import LotInput, discover_lot
 from labqc.qc.result import Check, ImpactRecord, LotResult, SpecimenResult, display
 from labqc.qc.spc import describe
 from labqc.qc.spec import MEASURED_QUANTITIES, Band, ProductSpec, load_spec
-from labqc.qc.tasks import analyse_file, identify_specimen, run_tasks
+from labqc.qc.tasks import analyse_file, identify_specimen, run_tasks, warm_up
 
 __all__ = ["evaluate_lot", "check_band", "software_versions"]
 
@@ -57,16 +58,24 @@ def _identification_failed(args, reason: str) -> dict[str, Any]:
 
 
 def software_versions() -> dict[str, str]:
-    """Versions of labqc, Python and the numerical libraries (for provenance)."""
+    """Versions of labqc, Python and the numerical libraries (for provenance).
+
+    A library the run has not imported is not imported for its version (matplotlib alone
+    costs ~0.15 s at start-up, and a run without the PDF never needs it): its installed
+    distribution's version is read from the package metadata instead.
+    """
+    from importlib import metadata
+
     out = {"labqc": __version__, "python": platform.python_version()}
     for mod in ("numpy", "scipy", "numba", "h5py", "matplotlib"):
         m = sys.modules.get(mod)
-        if m is None:
-            try:
-                m = __import__(mod)
-            except ImportError:
-                continue
-        out[mod] = str(getattr(m, "__version__", "?"))
+        if m is not None:
+            out[mod] = str(getattr(m, "__version__", "?"))
+            continue
+        try:
+            out[mod] = metadata.version(mod)
+        except metadata.PackageNotFoundError:
+            continue
     return out
 
 
@@ -227,7 +236,9 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         return (lambda done, total: progress(name, done, total)) if progress else None
 
     timing: dict[str, float] = {}
-    with run_tasks(workers, scheduler) as runner:
+    warm_id = None if spec.identification is None else {
+        "setup": _setup(spec, ()), "library": None if library is None else str(library)}
+    with run_tasks(workers, scheduler, warm=functools.partial(warm_up, warm_id)) as runner:
         t0 = time.perf_counter()
         results = runner.map(analyse_file, calls, progress=stage("analysis"),
                              on_fail=_analysis_failed, timeout=ANALYSIS_TIMEOUT_S)
@@ -266,6 +277,8 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
                 ident_out[sid] = out
             timing["identification_s"] = time.perf_counter() - t0
         backend, n_workers = runner.backend, runner.n_workers
+        if runner.warm_s is not None:
+            timing["warm_up_s"] = runner.warm_s
 
     specimens = []
     for sid in specimen_ids:

@@ -21,10 +21,20 @@ import numpy as np
 
 from labqc.errors import LabqcError
 
-__all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers"]
+__all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers", "warm_up"]
 
 #: Longest array handed back for the report's curves (decimated beyond it).
 _MAX_POINTS = 1500
+#: The report's overlays reuse the verification's re-simulations when they were run under
+#: the same conditions (same material, impactor, specimen and tolerance: the same numbers),
+#: instead of simulating every impact a second time. ``False`` only to measure the saving
+#: (``benchmarks/profile_pipeline.py``).
+REUSE_VERIFICATION_SIMULATIONS = True
+#: Before a local process pool is forked, this process loads what the tasks need (imports,
+#: numba kernels from their cache, the master-curve library) by analysing and simulating a
+#: synthetic impact, so that every forked worker starts warm instead of paying ~1-2 s of
+#: cold start-up each (see :func:`warm_up`). ``False`` only to measure the saving.
+WARM_START_WORKERS = True
 
 
 def _reason(exc: BaseException) -> str:
@@ -220,16 +230,22 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
                        refine_traces=refine, verification=verify, thresholds=th, verify_tol=tol)
         out["identification"] = idn
         mat = idn.material
-        for imp in imps:
+        done = _verified_simulations(idn, len(imps)) if REUSE_VERIFICATION_SIMULATIONS else {}
+        for k, imp in enumerate(imps):
             kin = imp.kinematics
             fric = imp.friction_force(rs)
             ov: dict[str, Any] = {"label": imp.label}
-            try:
-                res = simulate(mat, rs.impactor(imp.V, fric), rs.specimen(), tol=tol)
-            except LabqcError as exc:
-                ov["error"] = str(exc)
-                out["overlays"].append(ov)
-                continue
+            conditions = (mat, rs.impactor(imp.V, fric), rs.specimen(), tol)
+            res = done.get(k, (None, None))
+            if res[0] is not None and _same(res[1], conditions):
+                res = res[0]
+            else:
+                try:
+                    res = simulate(*conditions[:3], tol=tol)
+                except LabqcError as exc:
+                    ov["error"] = str(exc)
+                    out["overlays"].append(ov)
+                    continue
             t, u, _, src = measured_history(imp)
             d = fric / rs.M
             ov["residual_t"], ov["residual_u"] = _decimate(t, u - simulated_position(res, t, d))
@@ -248,6 +264,69 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
     finally:
         out["time_s"] = time.perf_counter() - t0
     return out
+
+
+def _same(a, b) -> bool:
+    """``a == b`` for condition tuples; anything not comparable counts as different."""
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
+
+
+def _verified_simulations(idn, n: int) -> dict[int, tuple]:
+    """``{impact index: (ImpactResult, conditions)}`` of the identification's verification."""
+    ver = getattr(idn, "verification", None)
+    sims = getattr(ver, "simulations", ()) if ver is not None else ()
+    return dict(enumerate(sims)) if len(sims) == n else {}
+
+
+def warm_up(identification: dict[str, Any] | None = None) -> float:
+    """Load into this process what :func:`analyse_file` (and, with ``identification``,
+    :func:`identify_specimen`) need: the modules, the numba kernels (from their disk cache)
+    and the master-curve library, by sampling and analysing one synthetic impact (a damped
+    Hertz contact: no solver needed for an analysis-only lot) and, for identification,
+    simulating a nominal foam on the setup's specimen (no user data: a crash on a user's
+    file stays in a worker).
+
+    Forked worker processes inherit all of it. Never raises (a failed warm-up only means
+    cold workers). ``identification``: ``{"setup": RigSetup fields, "library": path or
+    None}``. Returns the time taken [s].
+    """
+    t0 = time.perf_counter()
+    try:
+        import h5py  # noqa: F401  (trace files)
+
+        from labqc.calibration import parse_rig  # noqa: F401
+        from labqc.io import read_trace  # noqa: F401
+        from labqc.signal import RigParams, analyse_impact
+        from labqc.signal.synthetic import hertz_contact, synthetic_trace
+
+        V = 0.285
+        tr, _ = synthetic_trace(hertz_contact(165e3, 0.025, 6.28, V, 0.42, damping=1.0), V,
+                                0.067, seed=0)
+        analyse_impact(tr, RigParams(M=6.28, R=0.025, surface_position=0.03))
+        if identification is not None:
+            import labqc.identify  # noqa: F401
+            from labqc.identify import RigSetup
+            from labqc.library import load_library
+            from labqc.materials import SRKV
+            from labqc.solvers import simulate
+
+            load_library(identification.get("library"))
+            rs = RigSetup(**identification["setup"])
+            simulate(SRKV(E_inf=165e3, gamma=0.97, tau=0.76), rs.impactor(V, rs.friction_force),
+                     rs.specimen(), tol=1e-3)
+    except Exception:  # noqa: BLE001, S110 - warming is an optimisation, never an error
+        pass
+    return time.perf_counter() - t0
+
+
+def _forks() -> bool:
+    """Do new local worker processes start by fork (and so inherit this process' state)?"""
+    import multiprocessing
+
+    return multiprocessing.get_context().get_start_method() == "fork"
 
 
 # --------------------------------------------------------------------------- execution
@@ -271,8 +350,11 @@ class _Runner:
     as its result; the other calls go on (a dead or stuck pool is replaced).
     """
 
-    def __init__(self, workers: int | None, scheduler: str | None):
+    def __init__(self, workers: int | None, scheduler: str | None,
+                 warm: Callable[[], Any] | None = None):
         self.workers, self.scheduler = workers, scheduler
+        self.warm = warm
+        self.warm_s: float | None = None
         self.pool = None
         self.client = None
         self.backend = "dask" if scheduler else "serial"
@@ -302,6 +384,10 @@ class _Runner:
     def _new_pool(self, n: int):
         from concurrent.futures import ProcessPoolExecutor
 
+        if self.warm is not None and self.warm_s is None and WARM_START_WORKERS and _forks():
+            t0 = time.perf_counter()
+            self.warm()
+            self.warm_s = time.perf_counter() - t0
         self.pool = ProcessPoolExecutor(max_workers=n)
         self.backend, self.n_workers = "local", n
 
@@ -399,7 +485,12 @@ class _Runner:
         return on_fail(args, reason)
 
 
-def run_tasks(workers: int | None = None, scheduler: str | None = None) -> _Runner:
-    """A context manager whose ``map(fn, calls)`` runs the calls (see module docstring)."""
-    return _Runner(workers, scheduler)
+def run_tasks(workers: int | None = None, scheduler: str | None = None,
+              warm: Callable[[], Any] | None = None) -> _Runner:
+    """A context manager whose ``map(fn, calls)`` runs the calls (see module docstring).
+
+    ``warm``: called once in this process before a local process pool is first forked
+    (e.g. ``functools.partial(warm_up, ...)``), so that the workers start warm.
+    """
+    return _Runner(workers, scheduler, warm)
 

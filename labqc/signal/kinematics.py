@@ -1042,14 +1042,14 @@ def _features(t, x, ok, k, s: AnalysisSettings, t0, t_sep, x_s, friction=0.0,
     u_max = float(xs[i_n] + v[i_n] * dtu + 0.5 * sm.d2x[i_n] * dtu * dtu - x_s)
     i_a = i0 + int(np.nanargmax(a[i0:i1 + 1]))
     t_a, a_max = peak_parabola(t, a, i_a)
-    # contact force per mass: the deceleration less the friction (which opposes v)
-    fpm = a[i0:i1 + 1] - friction * np.sign(v[i0:i1 + 1])
-    out = {"u_max": u_max, "t_u": t_u - t0, "a_max": a_max, "t_a": t_a - t0,
-           "force_peak": float(np.nanmax(fpm))}
-    # HIC over the contact (deceleration with friction removed is not needed: a is what
-    # an accelerometer on the sled would read)
-    out["hic"] = hic(t[i0:i1 + 1], a[i0:i1 + 1])[0]
-    if arrays:
+    out = {"u_max": u_max, "t_u": t_u - t0, "a_max": a_max, "t_a": t_a - t0}
+    if arrays:  # the chosen window only: the candidate/sensitivity windows never report these
+        # contact force per mass: the deceleration less the friction (which opposes v)
+        fpm = a[i0:i1 + 1] - friction * np.sign(v[i0:i1 + 1])
+        out["force_peak"] = float(np.nanmax(fpm))
+        # HIC over the contact (deceleration with friction removed is not needed: a is what
+        # an accelerometer on the sled would read)
+        out["hic"] = hic(t[i0:i1 + 1], a[i0:i1 + 1])[0]
         m = max(k, 5)
         lo, hi = max(i0 - m, 0), min(i1 + m + 1, t.size)
         out["t"] = t[lo:hi] - t0
