@@ -258,3 +258,19 @@ def test_noise_gain_closed_form_and_monte_carlo():
     expected = 1e-6 * noise_gain(13, 3, 2) * FS ** 2
     assert abs(vals.std() / expected - 1) < 0.03, "Monte Carlo noise gain within 3 %"
     assert noise_gain(9, 1, 2) == 0.0
+
+
+@pytest.mark.parametrize("window,order", [(5, 2), (7, 3), (13, 3), (41, 3), (9, 4), (21, 5)])
+def test_savgol_coefficients_equal_scipys(window, order):
+    """labqc's own Savitzky–Golay coefficients (numpy, cached: no scipy.signal import in the
+    analysis) against scipy.signal.savgol_coeffs, dot form, to 1e-12."""
+    from scipy.signal import savgol_coeffs
+
+    from labqc.signal.smoothing import savgol_coefficients
+
+    for d in range(3):
+        for delta in (1.0, 1 / 1200):
+            ref = savgol_coeffs(window, order, deriv=d, delta=delta, use="dot")
+            np.testing.assert_allclose(savgol_coefficients(window, order, d, delta), ref,
+                                       rtol=1e-12, atol=1e-12 * np.abs(ref).max(),
+                                       err_msg=f"k={window} p={order} d={d} dt={delta}")

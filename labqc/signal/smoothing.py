@@ -21,6 +21,8 @@ first and second time derivative at that sample are returned.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -180,6 +182,32 @@ def find_gaps(t, valid=None, dt: float | None = None) -> list[Gap]:
     return out
 
 
+@functools.lru_cache(maxsize=512)
+def _savgol_unit(window: int, order: int, deriv: int) -> np.ndarray:
+    """Savitzky–Golay coefficients of the ``deriv``-th derivative at the centre of
+    ``window`` unit-spaced samples (dot form), as ``scipy.signal.savgol_coeffs(...,
+    use="dot")``: the minimum-norm solution of Σ_j c_j j^i = i!·δ_{i,deriv}, i <= order
+    (tested equal to scipy's to 1e-12). Cached and numpy-only (importing scipy.signal
+    costs ~0.5 s per process)."""
+    h = (window - 1) // 2
+    j = np.arange(-h, window - h, dtype=float)
+    A = j[None, :] ** np.arange(order + 1)[:, None]
+    y = np.zeros(order + 1)
+    y[deriv] = float(math.factorial(deriv))
+    c = np.linalg.lstsq(A, y, rcond=None)[0]
+    c.setflags(write=False)
+    return c
+
+
+def savgol_coefficients(window: int, order: int, deriv: int = 0, delta: float = 1.0
+                        ) -> np.ndarray:
+    """Savitzky–Golay coefficients (dot form) for samples spaced ``delta``."""
+    if deriv > order:
+        return np.zeros(window)
+    return np.ascontiguousarray(_savgol_unit(int(window), int(order), int(deriv))
+                                / float(delta) ** deriv)
+
+
 def noise_gain(window: int, order: int, deriv: int) -> float:
     """Noise amplification of the centred local-polynomial estimate (uniform sampling).
 
@@ -188,13 +216,10 @@ def noise_gain(window: int, order: int, deriv: int) -> float:
     ``σ · noise_gain(window, order, deriv) / dt**deriv``: the Euclidean norm of the
     Savitzky–Golay coefficients.
     """
-    from scipy.signal import savgol_coeffs
-
     window, order = _check_window(window, order)
     if deriv > order:
         return 0.0
-    return float(np.linalg.norm(savgol_coeffs(window, order, deriv=deriv, delta=1.0,
-                                              use="dot")))
+    return float(np.linalg.norm(_savgol_unit(window, order, deriv)))
 
 
 def _is_uniform(t: np.ndarray) -> bool:
@@ -279,17 +304,14 @@ def smooth(t, x, window: int, order: int = 3, *, valid=None, max_gap: int = 3,
 
 
 def _smooth_savgol(t, x, window, order) -> Smoothed:
-    """Uniform sampling: Savitzky–Golay coefficients (scipy) applied by one fused FIR pass
+    """Uniform sampling: Savitzky–Golay coefficients applied by one fused FIR pass
     (numba) in the interior; the ``n`` edge samples on each side get the shifted-window
     fit, i.e. ``savgol_filter(mode='interp')``."""
-    from scipy.signal import savgol_coeffs
-
     from labqc.signal._kernels import _fir3, _local_poly
 
     n_tot = t.size
     delta = (t[-1] - t[0]) / (n_tot - 1)
-    c = [np.ascontiguousarray(savgol_coeffs(window, order, deriv=d, delta=delta, use="dot"))
-         if d <= order else np.zeros(window) for d in range(3)]
+    c = [savgol_coefficients(window, order, d, delta) for d in range(3)]
     x0 = np.empty(n_tot)
     x1 = np.empty(n_tot)
     x2 = np.empty(n_tot)

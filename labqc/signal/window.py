@@ -66,10 +66,10 @@ def bias_factor(window: int, order: int) -> float:
     The bias of the order-``order`` local-polynomial second derivative over ``window``
     uniform samples at a smooth point is ``x^{(q)}·Δt^{q−2}·m_q`` (to leading order).
     """
-    from scipy.signal import savgol_coeffs
+    from labqc.signal.smoothing import savgol_coefficients
 
     q = order + 2 if order % 2 == 0 else order + 1
-    w = savgol_coeffs(window, order, deriv=2, delta=1.0, use="dot")
+    w = savgol_coefficients(window, order, 2)
     n = (window - 1) // 2
     j = np.arange(-n, n + 1, dtype=float)
     return float(w @ j ** q) / factorial(q)
