@@ -202,7 +202,8 @@ def timing(setup_hs, setup_fe, repeats, quick):
             out.append({"method": "library", "model": model, "specimen": label,
                         "tol": "tables", "time": statistics.median(ts),
                         "err": max(abs(v) for v in e.values()),
-                        "sims": "2 (friction correction)"})
+                        "sims": f"{2 * idn.provenance['corrections']['evaluations']} "
+                                "(friction correction)"})
     # refinement: half-space at two tolerances, and FE
     for model, mat, V in cases:
         for label, setup, tol, tol_trace in (("half-space", setup_hs, 1e-3, 1e-5),

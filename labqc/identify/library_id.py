@@ -903,7 +903,9 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
     # run to a bound of a weakly determined parameter and stay there), then checked at the
     # selected solution below, and the polish repeated if they changed
     q_at = None
+    n_corr = 0  # evaluations of the corrections (each: two simulations per impact)
     if settings.corrections:
+        n_corr += 1
         t_c = time.perf_counter()
         corr, notes, corr_info = _corrections(pb, polish_starts[0], settings.correction_tol)
         t_corr += time.perf_counter() - t_c
@@ -935,6 +937,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
                 move = float(np.max(np.abs(sols[best] - q_at)))
                 if float(np.max(np.abs(pb.corr) / pb.sigma)) * move <= 0.05:
                     break
+            n_corr += 1
             t_c = time.perf_counter()
             corr, notes, info = _corrections(pb, sols[best], settings.correction_tol)
             t_corr += time.perf_counter() - t_c
@@ -954,6 +957,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
                     new.append(q)
             sols = new
     corr_info["time_s"] = t_corr
+    corr_info["evaluations"] = n_corr
     t_polish = time.perf_counter()
     cands = []
     for q in sols:
