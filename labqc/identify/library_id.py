@@ -460,6 +460,8 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
     parameter change of ~sqrt(gn_tol) standard uncertainties; 0: off), or when its
     ``stops[i](q)`` says so. Returns ([(q, cost), ...], n_calls).
     """
+    from labqc.identify import _lm_kernels as LK
+
     starts = [np.clip(np.asarray(q0, float), lo_, hi_)
               for q0, lo_, hi_ in zip(q0s, los, his, strict=True)]
     if not starts:
@@ -472,70 +474,33 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
         (steps of 1e-6: the curves are piecewise cubic, so the difference is accurate to
         ~1e-6 relative, ample for the steps; the covariance uses central differences)."""
         k = qs.shape[0]
-        H = 1e-6 * np.maximum(1.0, np.abs(qs))  # (k, n)
-        Q = np.concatenate([qs, (qs[:, None, :] + H[:, :, None] * np.eye(n)).reshape(-1, n)])
-        R = rows(Q)
-        R0 = R[:k]
-        Rp = R[k:].reshape(k, n, -1)
-        Js = np.transpose((Rp - R0[:, None, :]) / H[:, :, None], (0, 2, 1))
-        return R0, Js
+        H = np.empty((k, n))
+        Q = np.empty((k * (n + 1), n))
+        LK._jacobian_points(np.ascontiguousarray(qs, float), H, Q)
+        R = np.ascontiguousarray(rows(Q), dtype=float)
+        Js = np.empty((k, R.shape[1], n))
+        LK._jacobians(R, H, Js)
+        return R[:k], Js
 
     R0, Js = evaluate(np.array(starts))
     calls = 1
     st = []
     for i, q in enumerate(starts):
-        st.append({"q": q, "lo": np.asarray(los[i], float), "hi": np.asarray(his[i], float),
-                   "r": R0[i], "J": Js[i], "cost": float(R0[i] @ R0[i]), "mu": 1e-3,
-                   "it": 0, "active": True, "model": None,
+        st.append({"q": q, "lo": np.ascontiguousarray(los[i], float),
+                   "hi": np.ascontiguousarray(his[i], float), "r": R0[i], "J": Js[i],
+                   "cost": float(R0[i] @ R0[i]), "mu": 1e-3, "it": 0, "active": True,
                    "stop": None if stops is None else stops[i]})
-
-    def model(S):
-        """Free set and eigendecomposition at the current point; None: converged."""
-        q, lo, hi, r, J = S["q"], S["lo"], S["hi"], S["r"], S["J"]
-        g = J.T @ r
-        span = np.maximum(hi - lo, 1e-300)
-        free = ~(((q - lo <= 1e-12 * span) & (g > 0)) | ((hi - q <= 1e-12 * span) & (g < 0)))
-        if not free.any():
-            return None
-        A = J.T @ J
-        allfree = bool(free.all())
-        Af = A if allfree else A[np.ix_(free, free)]
-        dA = np.diag(Af)
-        D = np.maximum(dA, 1e-12 * max(float(dA.max()), 1e-300))
-        ds = np.sqrt(D)
-        try:
-            w, V = np.linalg.eigh(Af / np.outer(ds, ds))
-        except np.linalg.LinAlgError:
-            return None
-        if not np.all(np.isfinite(w)):
-            return None
-        b = V.T @ ((g if allfree else g[free]) / ds)
-        if gn_tol > 0 and 0.0 <= float(np.sum(b * b / np.maximum(w, 1e-12))) < gn_tol * (
-                1.0 + S["cost"]):
-            return None
-        return (None if allfree else free), ds, w, V, b
-
+    m = factors.size
     for _ in range(4 * max_iter):
         trials, owners, mus_all = [], [], []
         for k, S in enumerate(st):
             if not S["active"]:
                 continue
-            if S["model"] is None:
-                S["model"] = model(S)
-                if S["model"] is None:
-                    S["active"] = False
-                    continue
-            free, ds, w, V, b = S["model"]
-            q = S["q"]
-            mus = np.maximum(S["mu"] * factors, 1e-12)
-            sf = -(V @ (b[:, None] / (w[:, None] + mus[None, :]))).T / ds  # (n_mu, n_free)
-            if free is None:
-                steps = sf
-            else:
-                steps = np.zeros((mus.size, n))
-                steps[:, free] = sf
-            tq = np.clip(q[None] + steps, S["lo"], S["hi"])
-            if np.all(np.abs(tq[0] - q) <= xtol * np.maximum(1.0, np.abs(q))):
+            tq = np.empty((m, n))
+            mus = np.empty(m)
+            code = LK._trials(S["r"], S["J"], S["q"], S["lo"], S["hi"], S["mu"], factors,
+                              float(gn_tol), S["cost"], float(xtol), tq, mus)
+            if code != LK.TRIALS:
                 S["active"] = False
                 continue
             trials.append(tq)
@@ -547,19 +512,17 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
         calls += 1
         cs = np.einsum("ij,ij->i", R0, R0)
         cs = np.where(np.isfinite(cs), cs, np.inf)
-        m = len(factors)
         for j, k in enumerate(owners):
             S = st[k]
-            sl = slice(j * m, (j + 1) * m)
-            c = cs[sl]
+            c = cs[j * m:(j + 1) * m]
             b_ = int(np.argmin(c))
             if c[b_] < S["cost"]:
                 qn, cn = trials[j][b_], float(c[b_])
                 # a misfit change of 1e-9 (chi2 units) is statistically meaningless
                 done = (S["cost"] - cn) <= 1e-12 * S["cost"] + 1e-9 or np.all(
                     np.abs(qn - S["q"]) <= xtol * np.maximum(1.0, np.abs(S["q"])))
-                S.update(q=qn, r=R0[sl][b_], J=Js[sl][b_], cost=cn, mu=float(mus_all[j][b_]),
-                         model=None)
+                S.update(q=qn.copy(), r=R0[j * m + b_], J=Js[j * m + b_], cost=cn,
+                         mu=float(mus_all[j][b_]))
                 S["it"] += 1
                 if done or S["it"] >= max_iter or (S["stop"] is not None and S["stop"](qn)):
                     S["active"] = False
@@ -791,7 +754,7 @@ def _check_prior(pb: _Problem, q, k: int, settings: LibrarySettings) -> dict:
     sub.sigma = pb.sigma
     sub._memo = pb._memo  # predictions do not depend on the priors
     try:  # a few steps from the full solution suffice for this diagnostic
-        qs = _polish(sub, q, set_sigma=False, max_iter=4)
+        qs = _polish(sub, q, set_sigma=False, max_iter=2)
     except (ValueError, LabqcError):
         out["check"] = "not checkable: the fit without it failed"
         return out
