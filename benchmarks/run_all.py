@@ -14,7 +14,7 @@ machine, the versions, the date, and per script the command, its wall time and e
 A failing script is reported and the others still run; the exit status is non-zero if any
 failed. None of this is part of the test suite.
 
-``--quick`` passes each script its quick settings (minutes instead of ~1 h in all) for a
+``--quick`` passes each script its quick settings (a few minutes instead of ~20) for a
 smoke run; the published tables come from full runs, so a quick run moves what the scripts
 wrote into ``results/quick/`` and puts the published files back.
 """
@@ -34,26 +34,27 @@ sys.path.insert(0, str(HERE))
 
 from _machine import machine  # noqa: E402
 
-#: name -> (full arguments, quick arguments, what it regenerates, typical full wall time)
+#: name -> (full arguments, quick arguments, what it regenerates, full wall time measured on
+#: the quiet 2-core VM, 2026-12-12: 21 min in all)
 BENCHMARKS: dict[str, tuple[list[str], list[str], str, str]] = {
-    "solver": ([], ["--quick"], "results/solver.md", "3 min"),
+    "solver": ([], ["--quick"], "results/solver.md", "40 s"),
     "materials": (["--out", "results/materials.md"],
                   ["--repeats", "3", "--out", "results/materials.md"],
-                  "results/materials.md", "1 min"),
+                  "results/materials.md", "2 s"),
     "signal_analysis": ([], ["--quick"], "results/signal.md, results/signal_window.png",
-                        "6 min"),
-    "acquisition": ([], ["--seconds", "2", "--repeats", "2"], "logs/acquisition.log", "1 min"),
+                        "1 min"),
+    "acquisition": ([], ["--seconds", "2", "--repeats", "2"], "logs/acquisition.log", "16 s"),
     "fe": (["--out", "results/fe.md"], ["--repeats", "2", "--out", "results/fe.md"],
-           "results/fe.md", "2 min"),
+           "results/fe.md", "16 s"),
     "library": ([], ["--points", "60", "--layer-points", "20", "--no-scaling"],
-                "results/library.md", "10 min"),
+                "results/library.md", "3 min"),
     "identify": ([], ["--quick", "--n", "3", "--repeats", "5"], "results/identify.md",
-                 "8 min"),
+                 "35 s"),
     "qc": ([], ["--specimens", "3", "--repeats", "1", "--no-refine"], "results/qc.md",
-           "3 min"),
+           "2 min"),
     "pipeline": ([], ["--quick"], "results/pipeline.md, results/pipeline_pareto.png",
-                 "25 min"),
-    "stress": ([], [], "results/stress.md", "1 min"),
+                 "9 min"),
+    "stress": ([], [], "results/stress.md", "30 s"),
     "profile_pipeline": ([], ["--quick"], "results/profile.md", "3 min"),
 }
 
