@@ -431,20 +431,16 @@ def _bounds(pb: _Problem, q0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def levenberg_marquardt(rows, q0, lo, hi, max_iter: int = 50, xtol: float = 1e-10,
-                        stop=None, gn_tol: float = 1e-4):
-    """Bounded Levenberg-Marquardt on a vectorised residual function (one start).
-
-    See :func:`levenberg_marquardt_many`; ``stop(q)``, if given, ends the iteration early
-    (e.g. when it reaches a solution already found). Returns (q, cost, n_calls).
-    """
+                        gn_tol: float = 1e-4):
+    """Bounded Levenberg-Marquardt on a vectorised residual function (one start); see
+    :func:`levenberg_marquardt_many`. Returns (q, cost, n_calls)."""
     out, calls = levenberg_marquardt_many(rows, [q0], [lo], [hi], max_iter=max_iter,
-                                          xtol=xtol, gn_tol=gn_tol,
-                                          stops=None if stop is None else [stop])
+                                          xtol=xtol, gn_tol=gn_tol)
     return out[0][0], out[0][1], calls
 
 
 def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: float = 1e-10,
-                             gn_tol: float = 1e-4, stops=None):
+                             gn_tol: float = 1e-4):
     """Bounded Levenberg-Marquardt from several starts at once, on a vectorised residual
     function.
 
@@ -457,8 +453,8 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
     direction points outward are held there (active set); the other steps are projected
     onto the box [lo, hi]. A start stops when its step or misfit change is negligible, when
     the Gauss-Newton model predicts less than ``gn_tol``·(1 + chi2) left to gain (a
-    parameter change of ~sqrt(gn_tol) standard uncertainties; 0: off), or when its
-    ``stops[i](q)`` says so. Returns ([(q, cost), ...], n_calls).
+    parameter change of ~sqrt(gn_tol) standard uncertainties; 0: off). Returns
+    ([(q, cost), ...], n_calls).
     """
     from labqc.identify import _lm_kernels as LK
 
@@ -488,8 +484,7 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
     for i, q in enumerate(starts):
         st.append({"q": q, "lo": np.ascontiguousarray(los[i], float),
                    "hi": np.ascontiguousarray(his[i], float), "r": R0[i], "J": Js[i],
-                   "cost": float(R0[i] @ R0[i]), "mu": 1e-3, "it": 0, "active": True,
-                   "stop": None if stops is None else stops[i]})
+                   "cost": float(R0[i] @ R0[i]), "mu": 1e-3, "it": 0, "active": True})
     m = factors.size
     for _ in range(4 * max_iter):
         trials, owners, mus_all = [], [], []
@@ -524,7 +519,7 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
                 S.update(q=qn.copy(), r=R0[j * m + b_], J=Js[j * m + b_], cost=cn,
                          mu=float(mus_all[j][b_]))
                 S["it"] += 1
-                if done or S["it"] >= max_iter or (S["stop"] is not None and S["stop"](qn)):
+                if done or S["it"] >= max_iter:
                     S["active"] = False
             else:
                 S["mu"] = float(mus_all[j][-1]) * 4.0
@@ -533,21 +528,14 @@ def levenberg_marquardt_many(rows, q0s, los, his, max_iter: int = 50, xtol: floa
     return [(S["q"], S["cost"]) for S in st], calls
 
 
-def _polish(pb: _Problem, q0: np.ndarray, set_sigma: bool = True, known=(),
+def _polish(pb: _Problem, q0: np.ndarray, set_sigma: bool = True,
             max_iter: int = 50) -> np.ndarray:
-    """Polish q0 by bounded least squares; stops early on reaching a ``known`` solution."""
+    """Polish q0 by bounded least squares."""
     q0 = np.asarray(q0, float)
     lo, hi = _bounds(pb, q0)
     if set_sigma:
         pb.set_sigma(np.clip(q0, lo, hi))
-    stop = None
-    if known:
-        Js = [(s_, pb.jac(s_, penalties=False)) for s_ in known]
-
-        def stop(q):
-            return any(float(np.sum((J_ @ (q - s_)) ** 2)) < 1.0 for s_, J_ in Js)
-
-    q, _, calls = levenberg_marquardt(pb.rows, q0, lo, hi, max_iter=max_iter, stop=stop)
+    q, _, calls = levenberg_marquardt(pb.rows, q0, lo, hi, max_iter=max_iter)
     pb.n_polish_calls += calls
     return q
 
