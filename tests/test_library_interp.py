@@ -153,3 +153,27 @@ def test_error_estimate_is_zero_for_exact_data_and_scales_with_h():
         true.append(np.median(t))
     assert est[1] < est[0] / 3, f"estimate falls with h: {est}"
     assert true[1] < true[0], f"true error falls with h: {true}"
+
+
+def test_contracted_axis_gives_the_same_interpolant():
+    """TableInterpolator.contract: fixing one smooth axis first (its spline weights applied
+    to node values and x-slopes) gives the full interpolant to rounding (1e-12) where the
+    table is complete; complete_cells marks the x cells next to a missing node."""
+    rng = np.random.default_rng(11)
+    c1, c2, x = np.linspace(0, 1, 6), np.array([0.0, 0.2, 0.3, 0.4, 0.45]), np.linspace(-2, 2, 9)
+    vals = {"Pi_u": np.exp(rng.normal(0, 0.1, (6, 5, 9))), "Pi_rest": rng.uniform(0.1, 0.9,
+                                                                                   (6, 5, 9))}
+    vals["Pi_rest"][2, 3, 7] = np.nan  # one missing node
+    full = TableInterpolator([c1, c2], x, vals)
+    for nu in (0.0, 0.3, 0.37):
+        con = full.contract(1, nu)
+        n = 200
+        q1, qx = rng.uniform(0, 1, n), rng.uniform(-2, 2, n)
+        a = con([q1], qx)
+        b = full([q1, np.full(n, nu)], qx)
+        cell = np.clip(np.searchsorted(x, qx, side="right") - 1, 0, x.size - 2)
+        ok = con.complete_cells[cell]
+        assert not con.complete_cells[6] and not con.complete_cells[7] and ok.any()
+        for k in vals:
+            np.testing.assert_allclose(a[k][ok], b[k][ok], rtol=1e-12,
+                                       err_msg=f"{k} at nu={nu}")

@@ -50,51 +50,18 @@ class _TablePlan:
         self._sliced: dict[tuple, Any] = {}
 
     def sliced(self, name: str, coord: float):
-        """The interpolator with smooth axis ``name`` contracted at ``coord`` (interpolation
-        coordinate), or None if the table has no such axis.
-
-        The kernel's value is a weighted sum over every node of each smooth axis (spline
-        weights) of Hermite values along Pi_tau_theta, linear in the node values and
-        x-slopes; summing the values and slopes over one axis with its weights first gives
-        the same interpolant (to rounding) on a table with one axis less: for a fixed
-        Poisson ratio the layer tables cost a fifth. Where a contracted value is NaN (a node
-        without a result in the stencil), the caller must use the full interpolator, whose
-        valid-run splines treat missing nodes.
-        """
+        """The interpolator with smooth axis ``name`` fixed at ``coord`` (interpolation
+        coordinate; :meth:`TableInterpolator.contract`), with ``contracted`` (the axis'
+        index) and ``complete_cells``; None if the table has no such axis."""
         names = [a[0] for a in self.axes[:-1]]
         if name not in names:
             return None
         key = (name, float(coord))
         ti = self._sliced.get(key)
         if ti is None:
-            from labqc.library import _interp_kernels as K
-
-            full = self.interp
             k = names.index(name)
-            c, S = full._c[k], full._S[k]
-            w = np.empty(c.size)
-            K._weights(c, S, K._locate(c, float(coord)), float(coord), w)
-            ti = object.__new__(type(full))
-            ti.__dict__.update(full.__dict__)
-            with np.errstate(invalid="ignore"):
-                ti.Z = np.ascontiguousarray(np.expand_dims(
-                    np.tensordot(np.moveaxis(full.Z, k, -1), w, axes=([-1], [0])), -3))
-                ti.D = np.ascontiguousarray(np.expand_dims(
-                    np.tensordot(np.moveaxis(full.D, k, -1), w, axes=([-1], [0])), -3))
-            # the contracted axis goes last among the three (size 1, weight 1)
-            order = [i for i in range(3) if i != k]
-            ti._c = [full._c[i] for i in order] + [np.zeros(1)]
-            ti._S = [full._S[i] for i in order] + [np.zeros((1, 1))]
-            ti.n_axes = full.n_axes - 1
-            ti.coords = [full.coords[i] for i in order if i < full.n_axes]
+            ti = self.interp.contract(k, float(coord))
             ti.contracted = k
-            ti._transpose()
-            # x cells where the full table is complete: there the full kernel takes its
-            # weighted-sum path, which the contracted table reproduces; elsewhere it uses
-            # valid-run splines and the caller must use the full interpolator
-            fin = np.isfinite(full.Z).all(axis=(0, 1, 2, 4)) & np.isfinite(full.D).all(
-                axis=(0, 1, 2, 4))
-            ti.complete_cells = fin[:-1] & fin[1:]
             self._sliced[key] = ti
         return ti
 

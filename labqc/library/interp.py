@@ -165,6 +165,42 @@ class TableInterpolator:
         self._Zt = np.ascontiguousarray(np.moveaxis(self.Z, 3, 0))
         self._Dt = np.ascontiguousarray(np.moveaxis(self.D, 3, 0))
 
+    def contract(self, axis: int, coord: float) -> TableInterpolator:
+        """This interpolator with smooth axis ``axis`` fixed at ``coord`` (interpolation
+        coordinate): one smooth axis less, the others in their order.
+
+        The kernel's value is a weighted sum over every node of each smooth axis (spline
+        weights) of Hermite values along x, linear in the node values and x-slopes; summing
+        values and slopes over one axis with its weights first gives the same interpolant
+        (to rounding) on a smaller table (a layer table at a fixed Poisson ratio costs a
+        fifth). That holds where the kernel takes its weighted-sum path, i.e. in the x cells
+        where the whole table is complete: ``complete_cells`` (per x cell) says where; a
+        query elsewhere must use this (full) interpolator, whose valid-run splines treat
+        missing nodes.
+        """
+        if not 0 <= axis < self.n_axes:
+            raise LabqcError(f"axis {axis} is not a smooth axis (0..{self.n_axes - 1})")
+        c, S = self._c[axis], self._S[axis]
+        w = np.empty(c.size)
+        K._weights(c, S, K._locate(c, float(coord)), float(coord), w)
+        ti = object.__new__(TableInterpolator)
+        ti.__dict__.update(self.__dict__)
+        with np.errstate(invalid="ignore"):
+            ti.Z = np.ascontiguousarray(np.expand_dims(
+                np.tensordot(np.moveaxis(self.Z, axis, -1), w, axes=([-1], [0])), -3))
+            ti.D = np.ascontiguousarray(np.expand_dims(
+                np.tensordot(np.moveaxis(self.D, axis, -1), w, axes=([-1], [0])), -3))
+        order = [i for i in range(3) if i != axis]  # the contracted axis: last, size 1
+        ti._c = [self._c[i] for i in order] + [np.zeros(1)]
+        ti._S = [self._S[i] for i in order] + [np.zeros((1, 1))]
+        ti.n_axes = self.n_axes - 1
+        ti.coords = [self.coords[i] for i in order if i < self.n_axes]
+        ti._transpose()
+        fin = np.isfinite(self.Z).all(axis=(0, 1, 2, 4)) & np.isfinite(self.D).all(
+            axis=(0, 1, 2, 4))
+        ti.complete_cells = fin[:-1] & fin[1:]
+        return ti
+
     def __call__(self, qcoords, qx) -> dict[str, np.ndarray]:
         """Responses at the query points (already in interpolation coordinates, in range).
 
