@@ -172,30 +172,11 @@ class CreepRecord:
 
 
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LabqcError(f"file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LabqcError(f"{path} cannot be read: {exc}") from None
-    meta: dict = {}
+    from labqc.io.csvfile import read_csv_rows
+
+    header, lines, meta, _ = read_csv_rows(path, strict_meta=False)
     rows = []
-    header = None
-    for k, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if s.startswith("# meta:"):
-                try:
-                    meta = json.loads(s[len("# meta:"):])
-                except ValueError:
-                    meta = {}
-            continue
-        cells = [c.strip() for c in s.split(",")]
-        if header is None:
-            header = cells
-            continue
+    for k, cells in lines:
         if len(cells) != len(header):
             raise LabqcError(f"{path}:{k}: {len(cells)} cells, the header has {len(header)}")
         try:

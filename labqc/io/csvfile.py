@@ -50,6 +50,48 @@ def write_trace_csv(trace: Trace, path, *, meta: bool = True) -> Path:
     return path
 
 
+def read_csv_rows(path, *, delimiter: str = ",", what: str = "file", strict_meta: bool = True
+                  ) -> tuple[list[str] | None, list[tuple[int, list[str]]], dict[str, Any], bool]:
+    """The lines of a labqc CSV file: (header cells, [(line number, cells)], meta, whether
+    the file ends with a newline: a last line without one may be cut short).
+
+    Blank lines and ``#`` comments are skipped; a ``# meta: {json}`` comment gives the
+    metadata (malformed: an error, or ignored with ``strict_meta=False``); the first other
+    line is the header. Shared by the trace and the auxiliary-record readers, which check
+    columns and numbers themselves. ``what`` names the file in the messages.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise LabqcError(f"{what} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LabqcError(f"cannot read {path}: {exc}") from None
+    meta: dict[str, Any] = {}
+    header: list[str] | None = None
+    rows: list[tuple[int, list[str]]] = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            if s.startswith("# meta:"):
+                try:
+                    meta = json.loads(s[len("# meta:"):])
+                except ValueError:
+                    if strict_meta:
+                        raise LabqcError(f"{path}:{lineno}: the '# meta:' line is not "
+                                         "JSON") from None
+                    meta = {}
+            continue
+        cells = [c.strip() for c in s.split(delimiter)]
+        if header is None:
+            header = cells
+        else:
+            rows.append((lineno, cells))
+    return header, rows, meta, text.endswith("\n")
+
+
 def _unit_from_name(name: str, prefix: str, units: dict[str, float]) -> str | None:
     n = name.strip().lower()
     if n.startswith(prefix + "_") and n[len(prefix) + 1:] in units:
@@ -81,31 +123,8 @@ def read_trace_csv(path, *, time_column: str | None = None, position_column: str
         time column that is not strictly increasing.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise LabqcError(f"trace file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LabqcError(f"cannot read {path}: {exc}") from None
-    meta: dict[str, Any] = {}
-    header: list[str] | None = None
-    rows: list[tuple[int, list[str]]] = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if s.startswith("# meta:"):
-                try:
-                    meta = json.loads(s[len("# meta:"):])
-                except ValueError:
-                    raise LabqcError(f"{path}:{lineno}: the '# meta:' line is not JSON") from None
-            continue
-        cells = [c.strip() for c in s.split(delimiter)]
-        if header is None:
-            header = cells
-        else:
-            rows.append((lineno, cells))
+    header, rows, meta, ends_with_newline = read_csv_rows(path, delimiter=delimiter,
+                                                          what="trace file")
     if header is None:
         raise LabqcError(f"{path}: no header row; expected columns time_s,position_m")
     low = [h.lower() for h in header]
@@ -141,7 +160,7 @@ def read_trace_csv(path, *, time_column: str | None = None, position_column: str
             if iv is not None:
                 valid[k] = cells[iv] not in ("0", "false", "False", "")
         except (ValueError, IndexError):
-            last = k == n - 1 and not text.endswith("\n")
+            last = k == n - 1 and not ends_with_newline
             raise LabqcError(f"{path}:{lineno}: not a number in {header[it]!r} or "
                              f"{header[ix]!r}: {delimiter.join(cells)!r}"
                              + ("; it is the last line and the file does not end with a "
