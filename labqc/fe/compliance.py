@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 from labqc._version import __version__
 from labqc.errors import LabqcError
 from labqc.fe.assembly import BASES, assemble_stiffness, constrained_dofs
-from labqc.fe.mesh import DEFAULT_GROWTH, specimen_mesh
+from labqc.fe.mesh import DEFAULT_GROWTH, check_geometry, specimen_mesh
 
 __all__ = [
     "DEFAULT_RESOLUTION",
@@ -256,18 +256,7 @@ def surface_compliance(
     if contact_radius is None:
         raise LabqcError("contact_radius (radius of the candidate contact zone, m) is required")
     # validates the geometry with the user's numbers (clear messages) before scaling
-    radius = _check_length("radius", radius)
-    thickness = _check_length("thickness", thickness)
-    try:
-        contact_radius = float(contact_radius)
-    except (TypeError, ValueError):
-        contact_radius = float("nan")
-    if not (math.isfinite(contact_radius) and 0.0 < contact_radius < radius):
-        raise LabqcError(
-            f"contact zone radius must satisfy 0 < contact_radius < specimen radius "
-            f"({radius!r} m), got {contact_radius!r} m: the contact would run into the "
-            "lateral face"
-        )
+    radius, thickness, contact_radius = check_geometry(radius, thickness, contact_radius)
     params = _cache.dimensionless_params(
         radius, thickness, contact_radius, nu, base, resolution, growth
     )
@@ -320,15 +309,3 @@ def surface_compliance(
     )
 
 
-def _check_length(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
-    if not (math.isfinite(v) and v > 0.0):
-        raise LabqcError(
-            f"specimen {name} must be a finite positive length in m for the FE model "
-            f"(thickness <= 0 is impossible; use the half-space solver for an infinite "
-            f"specimen), got {value!r}"
-        )
-    return v

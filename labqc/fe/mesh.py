@@ -26,7 +26,7 @@ import numpy as np
 
 from labqc.errors import LabqcError
 
-__all__ = ["DEFAULT_GROWTH", "SpecimenMesh", "graded_edges", "specimen_mesh"]
+__all__ = ["DEFAULT_GROWTH", "SpecimenMesh", "check_geometry", "graded_edges", "specimen_mesh"]
 
 #: Default growth parameter of the mesh-size function (dimensionless).
 DEFAULT_GROWTH = 6.0
@@ -160,6 +160,36 @@ class SpecimenMesh:
         return self.nodes[self.elements]
 
 
+def check_geometry(radius, thickness, contact_radius) -> tuple[float, float, float]:
+    """Validated (radius, thickness, contact_radius) [m] of an FE specimen, with one clear
+    message for each way they can be wrong."""
+    vals = []
+    for name, value in (("radius", radius), ("thickness", thickness)):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            v = float("nan")
+        if not (math.isfinite(v) and v > 0.0):
+            raise LabqcError(
+                f"specimen {name} must be a finite positive length in m for the FE model "
+                f"(thickness <= 0 is impossible; use the half-space solver for an infinite "
+                f"specimen), got {value!r}"
+            )
+        vals.append(v)
+    radius, thickness = vals
+    try:
+        contact_radius = float(contact_radius)
+    except (TypeError, ValueError):
+        contact_radius = float("nan")
+    if not (math.isfinite(contact_radius) and 0.0 < contact_radius < radius):
+        raise LabqcError(
+            f"contact zone radius must satisfy 0 < contact_radius < specimen radius "
+            f"({radius!r} m), got {contact_radius!r} m: the contact would run into the "
+            "lateral face"
+        )
+    return radius, thickness, contact_radius
+
+
 def specimen_mesh(
     radius: float,
     thickness: float,
@@ -188,27 +218,7 @@ def specimen_mesh(
     -------
     SpecimenMesh
     """
-    for name, value in (("radius", radius), ("thickness", thickness)):
-        try:
-            ok = math.isfinite(float(value)) and float(value) > 0.0
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise LabqcError(
-                f"specimen {name} must be a finite positive length in m for the FE model "
-                f"(use the half-space solver for an infinite specimen), got {value!r}"
-            )
-    radius, thickness = float(radius), float(thickness)
-    try:
-        contact_radius = float(contact_radius)
-    except (TypeError, ValueError):
-        contact_radius = float("nan")
-    if not (math.isfinite(contact_radius) and 0.0 < contact_radius < radius):
-        raise LabqcError(
-            f"contact zone radius must satisfy 0 < contact_radius < specimen radius "
-            f"({radius!r} m), got {contact_radius!r} m: the contact would run into the "
-            "lateral face"
-        )
+    radius, thickness, contact_radius = check_geometry(radius, thickness, contact_radius)
     if int(resolution) != resolution or not 2 <= resolution <= 400:
         raise LabqcError(f"resolution must be an integer in 2 ... 400, got {resolution!r}")
     if not (math.isfinite(growth) and 0.0 <= growth <= 50.0):
