@@ -39,6 +39,8 @@ from labqc.materials.base import (
 from labqc.materials.dirichlet import relaxation_from_fit
 from labqc.materials.interconversion import prony_to_dirichlet
 from labqc.materials.mittag_leffler import _ml_neg
+from labqc.materials.registry import ModelInfo, Param, ShapeNodes, model_info, register
+from labqc.materials.registry import registered_models as _registered
 
 __all__ = [
     "Maxwell",
@@ -57,6 +59,20 @@ def _set(obj, name: str, value) -> None:
     object.__setattr__(obj, name, value)
 
 
+def _validate(obj) -> None:
+    """Check every declared parameter of ``obj`` against its range, then ``nu``."""
+    for p in obj.info.params:
+        _set(obj, p.name, _check_range(p.name, getattr(obj, p.name), p.lo,
+                                       None if math.isinf(p.hi) else p.hi,
+                                       lo_closed=p.lo_closed, hi_closed=p.hi_closed,
+                                       unit=p.unit))
+    _set(obj, "nu", _poisson(obj.nu))
+
+
+def _tau(doc: str = "characteristic time") -> Param:
+    return Param("tau", "s", doc=doc, symbol="τ")
+
+
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True, repr=False)
 class Maxwell(Material):
@@ -71,9 +87,7 @@ class Maxwell(Material):
     nu: float = 0.0
 
     def __post_init__(self):
-        _set(self, "E", _positive("E", self.E, "Pa"))
-        _set(self, "tau", _positive("tau", self.tau, "s"))
-        _set(self, "nu", _poisson(self.nu))
+        _validate(self)
 
     E_ref = property(lambda self: self.E, doc="E [Pa].")
     J0 = property(lambda self: 1.0 / self.E, doc="1/E [1/Pa].")
@@ -101,6 +115,15 @@ class Maxwell(Material):
         return f"Maxwell(E={_fmt(self.E)} Pa, tau={_fmt(self.tau)} s, nu={_fmt(self.nu)})"
 
 
+Maxwell.info = register(ModelInfo(
+    key="MX", cls=Maxwell, title="Maxwell fluid",
+    params=(Param("E", "Pa", doc="modulus"), _tau("relaxation time")),
+    modulus="E", modulus_doc="E (instantaneous modulus)",
+    fluid=True, kernel="MX", color="k",
+    library={"halfspace": ShapeNodes(), "layer": ShapeNodes(), "quick": ShapeNodes()},
+))
+
+
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True, repr=False)
 class SLS(Material):
@@ -118,11 +141,7 @@ class SLS(Material):
     nu: float = 0.0
 
     def __post_init__(self):
-        _set(self, "E0", _positive("E0", self.E0, "Pa"))
-        _set(self, "alpha", _check_range("alpha", self.alpha, 0.0, 1.0,
-                                         lo_closed=False, hi_closed=False))
-        _set(self, "tau", _positive("tau", self.tau, "s"))
-        _set(self, "nu", _poisson(self.nu))
+        _validate(self)
 
     E_ref = property(lambda self: self.E0, doc="E0 [Pa].")
     J0 = property(lambda self: 1.0 / self.E0, doc="1/E0 [1/Pa].")
@@ -163,6 +182,22 @@ class SLS(Material):
                 f"tau={_fmt(self.tau)} s, nu={_fmt(self.nu)})")
 
 
+SLS.info = register(ModelInfo(
+    key="SLS", cls=SLS, title="standard linear solid",
+    params=(Param("E0", "Pa", doc="instantaneous modulus"),
+            Param("alpha", "", 0.0, 1.0, doc="relaxing fraction of the modulus", symbol="α"),
+            _tau("relaxation time")),
+    modulus="E0", modulus_doc="E0 (instantaneous modulus; E_inf = (1-alpha) E0)",
+    shape="alpha", shape_coordinate="log1m", shape_bounds=(1e-4, 0.9999),
+    curve_shape_range=(0.01, 0.99), plot_shapes=(0.1, 0.3, 0.5, 0.7, 0.9, 0.99),
+    fluid=False, kernel="SLS", color="C0",
+    aux={"Y_eq": lambda E, s: (1.0 - s) * E},
+    library={"halfspace": ShapeNodes(0.01, 0.99, 33),
+             "layer": ShapeNodes(values=(0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99)),
+             "quick": ShapeNodes(values=(0.3, 0.6, 0.9))},
+))
+
+
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True, repr=False)
 class PowerLaw(Material):
@@ -179,11 +214,7 @@ class PowerLaw(Material):
     nu: float = 0.0
 
     def __post_init__(self):
-        _set(self, "E0", _positive("E0", self.E0, "Pa"))
-        _set(self, "beta", _check_range("beta", self.beta, 0.0, 1.0,
-                                        lo_closed=False, hi_closed=True))
-        _set(self, "tau", _positive("tau", self.tau, "s"))
-        _set(self, "nu", _poisson(self.nu))
+        _validate(self)
 
     E_ref = property(lambda self: self.E0, doc="E0 [Pa].")
     J0 = property(lambda self: 1.0 / self.E0, doc="1/E0 [1/Pa].")
@@ -226,6 +257,22 @@ class PowerLaw(Material):
                 f"tau={_fmt(self.tau)} s, nu={_fmt(self.nu)})")
 
 
+PowerLaw.info = register(ModelInfo(
+    key="PL", cls=PowerLaw, title="power-law creep",
+    params=(Param("E0", "Pa", doc="instantaneous modulus"),
+            Param("beta", "", 0.0, 1.0, hi_closed=True, doc="creep exponent", symbol="β"),
+            _tau("characteristic time")),
+    modulus="E0", modulus_doc="E0 (instantaneous modulus)",
+    shape="beta", shape_coordinate="linear", shape_bounds=(0.01, 1.0),
+    curve_shape_range=(0.1, 1.0), plot_shapes=(0.1, 0.3, 0.5, 0.7, 0.9, 1.0),
+    fluid=True, kernel="PL", color="C1",
+    dimless_J=lambda x, s: dl.j_pl(x, s[0]), dimless_J0=lambda s: 1.0, lam_top=0.0,
+    aux={"beta": lambda E, s: s},
+    library={"halfspace": ShapeNodes(0.1, 0.975, 36, extra=(0.99, 1.0), digits=12),
+             "layer": ShapeNodes(values=(0.1, 0.2, 0.35, 0.5, 0.65, 0.8, 0.9, 0.95, 1.0))},
+))
+
+
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True, repr=False)
 class SRKV(Material):
@@ -243,11 +290,7 @@ class SRKV(Material):
     nu: float = 0.0
 
     def __post_init__(self):
-        _set(self, "E_inf", _positive("E_inf", self.E_inf, "Pa"))
-        _set(self, "gamma", _check_range("gamma", self.gamma, 0.0, 1.0,
-                                         lo_closed=True, hi_closed=False))
-        _set(self, "tau", _positive("tau", self.tau, "s"))
-        _set(self, "nu", _poisson(self.nu))
+        _validate(self)
 
     E_ref = property(lambda self: self.E_inf, doc="E_inf [Pa] (the final modulus).")
     J0 = property(lambda self: (1.0 - self.gamma) / self.E_inf, doc="(1-gamma)/E_inf [1/Pa].")
@@ -288,6 +331,23 @@ class SRKV(Material):
                 f"tau={_fmt(self.tau)} s, nu={_fmt(self.nu)})")
 
 
+SRKV.info = register(ModelInfo(
+    key="SRKV", cls=SRKV, title="square-root Kelvin-Voigt solid",
+    params=(Param("E_inf", "Pa", doc="final (equilibrium) modulus"),
+            Param("gamma", "", 0.0, 1.0, lo_closed=True, doc="creep fraction", symbol="γ"),
+            _tau("retardation time")),
+    modulus="E_inf", modulus_doc="E_inf (final/equilibrium modulus; J(0+) = (1-gamma)/E_inf)",
+    shape="gamma", shape_coordinate="log1m", shape_bounds=(0.0, 0.9999),
+    curve_shape_range=(0.0, 0.99), plot_shapes=(0.3, 0.5, 0.7, 0.9, 0.97, 0.99),
+    fluid=False, kernel="SRKV", color="C2",
+    dimless_J=lambda x, s: dl.j_srkv(x, s[0]), dimless_J0=lambda s: 1.0 - s[0], lam_top=10.0,
+    aux={"Y_eq": lambda E, s: E},
+    library={"halfspace": ShapeNodes(0.0, 0.99, 25),
+             "layer": ShapeNodes(values=(0.0, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.97, 0.99)),
+             "quick": ShapeNodes(values=(0.5, 0.8, 0.95))},
+))
+
+
 # ---------------------------------------------------------------------------------------------
 def _exp_e1(z: np.ndarray) -> np.ndarray:
     """exp(z) E1(z) for complex z with Re z >= 0; asymptotic series for |z| >= 100."""
@@ -323,10 +383,7 @@ class LogCreep(Material):
     nu: float = 0.0
 
     def __post_init__(self):
-        _set(self, "E0", _positive("E0", self.E0, "Pa"))
-        _set(self, "lam", _positive("lam", self.lam, ""))
-        _set(self, "tau", _positive("tau", self.tau, "s"))
-        _set(self, "nu", _poisson(self.nu))
+        _validate(self)
 
     E_ref = property(lambda self: self.E0, doc="E0 [Pa].")
     J0 = property(lambda self: 1.0 / self.E0, doc="1/E0 [1/Pa].")
@@ -355,6 +412,24 @@ class LogCreep(Material):
     def __repr__(self):
         return (f"LogCreep(E0={_fmt(self.E0)} Pa, lam={_fmt(self.lam)}, "
                 f"tau={_fmt(self.tau)} s, nu={_fmt(self.nu)})")
+
+
+LogCreep.info = register(ModelInfo(
+    key="LOG", cls=LogCreep, title="logarithmic creep fluid",
+    params=(Param("E0", "Pa", doc="instantaneous modulus"),
+            Param("lam", "", doc="creep rate per e-fold of time", symbol="λ"),
+            _tau("characteristic time")),
+    modulus="E0", modulus_doc="E0 (instantaneous modulus)",
+    shape="lam", shape_coordinate="log10", shape_bounds=(1e-3, 1e4),
+    curve_shape_range=(0.1, 100.0), plot_shapes=(1.0, 4.0, 7.0, 10.0, 25.0, 100.0),
+    fluid=True, kernel="LOG", color="C3",
+    dimless_J=lambda x, s: dl.j_log(x, s[0]), dimless_J0=lambda s: 1.0, lam_top=10.0,
+    aux={"lambda_over_E0": lambda E, s: s / E},
+    aux_advice="give lambda/E0 from a creep test instead (thesis §4.5.2)",
+    library={"halfspace": ShapeNodes(0.1, 100.0, 37),
+             "layer": ShapeNodes(0.1, 100.0, 13),
+             "quick": ShapeNodes(values=(1.0, 10.0, 100.0))},
+))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -475,6 +550,15 @@ class Prony(Material):
                 f"nu={_fmt(self.nu)})")
 
 
+Prony.info = register(ModelInfo(
+    key="PRONY", cls=Prony, title="generalised Maxwell (Prony series)",
+    params=(Param("E_inf", "Pa", lo_closed=True, doc="equilibrium modulus"),
+            Param("E_i", "Pa", doc="relaxation strengths (sequence)"),
+            Param("tau_i", "s", doc="relaxation times (sequence)")),
+    modulus="E_inf", modulus_doc="E_inf + sum E_i (instantaneous modulus R(0))",
+))
+
+
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True, repr=False)
 class Elastic(Material):
@@ -485,8 +569,7 @@ class Elastic(Material):
     nu: float = 0.0
 
     def __post_init__(self):
-        _set(self, "E", _positive("E", self.E, "Pa"))
-        _set(self, "nu", _poisson(self.nu))
+        _validate(self)
 
     E_ref = property(lambda self: self.E, doc="E [Pa].")
     J0 = property(lambda self: 1.0 / self.E, doc="1/E [1/Pa].")
@@ -512,14 +595,22 @@ class Elastic(Material):
         return f"Elastic(E={_fmt(self.E)} Pa, nu={_fmt(self.nu)})"
 
 
+Elastic.info = register(ModelInfo(
+    key="ELASTIC", cls=Elastic, title="linear elastic solid",
+    params=(Param("E", "Pa", doc="Young's modulus"),),
+    modulus="E", modulus_doc="E (Young's modulus)",
+))
+
+
 # ---------------------------------------------------------------------------------------------
 # factory
 # ---------------------------------------------------------------------------------------------
-MODEL_NAMES = ("MX", "SLS", "PL", "SRKV", "LOG", "PRONY", "ELASTIC")
-_CLASSES: dict[str, type[Material]] = {
-    c.name: c for c in (Maxwell, SLS, PowerLaw, SRKV, LogCreep, Prony, Elastic)
-}
-_ALIASES = {c.__name__.upper(): c.name for c in _CLASSES.values()}
+def __getattr__(name: str):
+    # MODEL_NAMES follows the registry, so models registered later (labqc.materials.fractional)
+    # are included
+    if name == "MODEL_NAMES":
+        return _registered()
+    raise AttributeError(name)
 
 
 def material(name: str, **params: Any) -> Material:
@@ -528,8 +619,8 @@ def material(name: str, **params: Any) -> Material:
     Parameters
     ----------
     name : str
-        One of MX, SLS, PL, SRKV, LOG, PRONY, ELASTIC (case-insensitive) or a class name
-        (Maxwell, SLS, PowerLaw, SRKV, LogCreep, Prony, Elastic).
+        A registered model key (MX, SLS, PL, SRKV, LOG, PRONY, ELASTIC, ...; case-insensitive)
+        or a class name (Maxwell, SLS, PowerLaw, SRKV, LogCreep, Prony, Elastic, ...).
     **params
         The constructor's keyword arguments in SI units (e.g. ``E_inf``, ``gamma``, ``tau``).
 
@@ -538,14 +629,17 @@ def material(name: str, **params: Any) -> Material:
     LabqcError
         Unknown model, unknown or missing parameter, or a parameter out of range.
     """
-    key = str(name).strip().upper()
-    key = _ALIASES.get(key, key)
-    if key not in _CLASSES:
+    try:
+        info = model_info(name)
+    except LabqcError:
+        from labqc.materials.registry import _REGISTRY
+
+        classes = ", ".join(m.cls.__name__ for m in _REGISTRY.values())
         raise LabqcError(
-            f"unknown material model {name!r}; allowed: {', '.join(MODEL_NAMES)} "
-            "(or the class names Maxwell, SLS, PowerLaw, SRKV, LogCreep, Prony, Elastic)"
-        )
-    cls = _CLASSES[key]
+            f"unknown material model {name!r}; allowed: {', '.join(_registered())} "
+            f"(or the class names {classes})"
+        ) from None
+    key, cls = info.key, info.cls
     allowed = [f.name for f in fields(cls)]
     required = [f.name for f in fields(cls) if f.name != "nu"]
     unknown = sorted(set(params) - set(allowed))
