@@ -1,4 +1,4 @@
-"""Numba kernels of the batched Levenberg-Marquardt (``library_id.levenberg_marquardt_many``).
+"""Numba kernels of the batched Levenberg-Marquardt (``labqc.identify.lm``).
 
 Small, private, arrays and scalars only; the orchestration (which starts are active, the
 look-ups, acceptance) stays in Python. Per iteration and start, the Python version spent

@@ -41,10 +41,14 @@ import numpy as np
 from labqc._version import __version__
 from labqc.errors import LabqcError, SimulationError
 from labqc.identify.conditions import ImpactData, RigSetup
+from labqc.identify.library_id import _param_stats
 from labqc.identify.models import model_spec
 from labqc.identify.priors import check_priors
 from labqc.identify.result import Candidate, Identification
 from labqc.identify.verification import simulated_position
+from labqc.signal.smoothing import noise_gain
+from labqc.solvers import Impactor, simulate
+from labqc.solvers.hertz import hertz_scales
 
 __all__ = ["RefineSettings", "refine"]
 
@@ -130,8 +134,6 @@ class _Impact:
         self.M = setup.M
         self.vel = None
         if s.use_velocity:
-            from labqc.signal.smoothing import noise_gain
-
             kt = np.asarray(kin.t, float)
             m = (kt >= 0) & (kt <= tc)
             idx = np.flatnonzero(m)[:: max(int(kin.window), 1)]
@@ -189,9 +191,7 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         ``method = "refine"``; ``refinement`` holds the fit details, the nuisance
         parameters per impact and the start.
     """
-    from scipy.optimize import least_squares
-
-    from labqc.solvers import Impactor, simulate
+    from scipy.optimize import least_squares  # deliberately lazy: scipy.optimize is heavy
 
     t_begin = time.perf_counter()
     s = settings or RefineSettings()
@@ -346,8 +346,6 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         cov_all = np.full((x.size, x.size), np.inf)
     cov = cov_all[:nq, :nq]
     q = x[:nq]
-    from labqc.identify.library_id import _param_stats
-
     params, conf, intervals, corr = _param_stats(spec, q, cov)
     names = list(params)
     for i in range(nq):
@@ -371,8 +369,6 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         warnings.append("some trial materials did not rebound: " + failures[0])
     if sol.status <= 0:
         warnings.append(f"least squares did not converge: {sol.message}")
-    from labqc.solvers.hertz import hertz_scales
-
     mat = spec.material(params, setup.nu)
     pis, nuis = [], []
     for k, d in enumerate(data):
