@@ -42,6 +42,11 @@ __all__ = [
     "counts_to_m",
     "m_to_counts",
     "is_error",
+    "range_side",
+    "COUNTER_MODULUS",
+    "BEFORE_RANGE",
+    "AFTER_RANGE",
+    "SCALING",
     "StreamDecoder",
     "DecodedBlocks",
 ]
@@ -50,6 +55,8 @@ FRAME_BYTES = 3
 RAW_MAX = 65520  #: largest distance count (end of the reserve after the range)
 RAW_RANGE_START = 643  #: counts below are the reserve before the measuring range
 RAW_RANGE_END = 64877  #: counts above are the reserve after the measuring range
+COUNTER_MODULUS = 1 << 18  #: the measurement counter has 18 bits
+SCALING = "d = (1.02*x/65520 - 0.01)*MR"  #: counts x -> distance d, MR the measuring range
 
 #: Error values sent in place of a distance (ILD1420 manual, "Additional information
 #: transmitted in the distance value").
@@ -62,12 +69,20 @@ ERROR_CODES: dict[int, str] = {
     262081: "peak too large",
     262082: "laser is off",
 }
+BEFORE_RANGE = 262077  #: the error value "peak before the measuring range"
+AFTER_RANGE = 262078  #: the error value "peak after the measuring range"
 _ERROR_MIN = min(ERROR_CODES)
 
 
 def is_error(counts) -> np.ndarray:
     """True where a distance value is not a distance (an error value or beyond 65520)."""
     return np.asarray(counts) > RAW_MAX
+
+
+def range_side(counts) -> np.ndarray:
+    """-1 where a value is "peak before the measuring range", +1 "after", else 0 (int8)."""
+    c = np.asarray(counts)
+    return ((c == AFTER_RANGE).astype(np.int8) - (c == BEFORE_RANGE).astype(np.int8))
 
 
 def counts_to_mm(counts, measuring_range_mm: float, *, mastered: bool = False) -> np.ndarray:

@@ -33,15 +33,16 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from drivers.errors import DeviceCommandError, DeviceDisconnected, DriverError, ProtocolError
+from drivers.optoncdt import codec
 from drivers.optoncdt.codec import ERROR_CODES, StreamDecoder, counts_to_m
+from drivers.sensor import Samples, SensorInfo
 
-__all__ = ["ILD1420", "Samples", "Setting", "ADDITIONAL_OUTPUTS", "ENDLESS"]
+__all__ = ["ILD1420", "Samples", "Setting", "ADDITIONAL_OUTPUTS", "ENDLESS", "RATES_HZ"]
 
 #: Additional RS422 outputs and how many 3-byte values each takes in a block.
 ADDITIONAL_OUTPUTS: dict[str, int] = {
@@ -53,40 +54,9 @@ ADDITIONAL_OUTPUTS: dict[str, int] = {
     "DIST_RAW": 1,
 }
 ENDLESS = 16383  #: TRIGGERCOUNT value meaning "output until stopped"
+RATES_HZ = (250.0, 500.0, 1000.0, 2000.0, 4000.0)  #: the ILD1420's measuring rates
 _PROMPT = b"->"
 _DEFAULT_BAUD = 921600
-
-
-@dataclass(frozen=True)
-class Samples:
-    """Decoded output blocks, one entry per measurement.
-
-    Attributes
-    ----------
-    counts : uint32 array
-        Raw 18-bit distance values (error values included, see ``ERROR_CODES``).
-    counter : uint32 array or None
-        18-bit measurement counter, when ``COUNTER`` is output.
-    timestamp : uint32 array or None
-        Sensor timestamp in ticks of 10 µs (lo + 65536·hi), when ``TIMESTAMP`` is output.
-    extra : dict
-        Any other additional outputs by name.
-    discarded_bytes : int
-        Garbage bytes skipped while decoding these samples.
-    resyncs : int
-        Places where the decoder had to resynchronise.
-    """
-
-    counts: np.ndarray
-    counter: np.ndarray | None = None
-    timestamp: np.ndarray | None = None
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
-    discarded_bytes: int = 0
-    resyncs: int = 0
-
-    @property
-    def n(self) -> int:
-        return int(self.counts.size)
 
 
 class Setting:
@@ -185,7 +155,16 @@ class ILD1420:
         Seconds to wait for the ``->`` prompt after a command.
     measuring_range : float, optional
         Measuring range [m]; read from ``GETINFO`` by :meth:`get_info` when not given.
+
+    The class implements :class:`drivers.sensor.Sensor` (``identify``, ``configure``,
+    ``start_stream``, ``read_samples``, ``stop_stream``, ``counts_to_m``...), which is all
+    that acquisition uses.
     """
+
+    counter_modulus = codec.COUNTER_MODULUS
+    error_codes = ERROR_CODES
+    allowed_rates_hz = RATES_HZ
+    scaling = codec.SCALING
 
     measrate = Setting(
         "MEASRATE",
@@ -369,6 +348,30 @@ class ILD1420:
         self.info_text = "\n".join(lines)
         return info
 
+    def identify(self) -> SensorInfo:
+        """``ECHO OFF``, ``OUTPUT NONE`` (a quiet line), then :meth:`get_info`."""
+        self.command("ECHO OFF")
+        self.output = "NONE"
+        info = self.get_info()
+        return SensorInfo(model=info["Name"], serial=info.get("Serial", ""),
+                          measuring_range=self.measuring_range, text=self.info_text,
+                          fields=dict(info))
+
+    def configure(self, *, rate_hz: float,
+                  outputs: Sequence[str] = ("COUNTER", "TIMESTAMP")) -> list[str]:
+        """``MEASRATE`` [Hz], then :meth:`configure_outputs`; returns ``["DIST1", *layout]``.
+
+        A rate the sensor refuses raises :class:`DeviceCommandError` naming the ILD1420's
+        rates (:data:`RATES_HZ`).
+        """
+        try:
+            self.measrate = rate_hz
+        except DeviceCommandError as exc:
+            rates = ", ".join(f"{r:g}" for r in self.allowed_rates_hz)
+            raise DeviceCommandError(f"{exc}; the ILD1420 measures at {rates} Hz",
+                                     command=exc.command, code=exc.code) from None
+        return ["DIST1", *self.configure_outputs(outputs)]
+
     def get_outinfo(self) -> list[str]:
         """``GETOUTINFO_RS422``: the selected outputs in block order (distance first)."""
         lines = self.command("GETOUTINFO_RS422")
@@ -486,6 +489,20 @@ class ILD1420:
         if self.measuring_range is None:
             raise DriverError("measuring range unknown: call get_info() first")
         return counts_to_m(counts, self.measuring_range)
+
+    def counts_to_m(self, counts) -> np.ndarray:
+        """Sensor reading [m] from raw counts (error values become NaN)."""
+        return self.to_distance(counts)
+
+    @staticmethod
+    def is_error(counts) -> np.ndarray:
+        """True where a raw value is an error value, not a distance."""
+        return codec.is_error(counts)
+
+    @staticmethod
+    def out_of_range(counts) -> np.ndarray:
+        """-1 "peak before the measuring range", +1 "after", 0 elsewhere (int8)."""
+        return codec.range_side(counts)
 
     @staticmethod
     def describe_error(code: int) -> str:
