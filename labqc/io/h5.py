@@ -39,6 +39,7 @@ __all__ = [
     "write_trace_h5",
     "read_trace_h5",
     "read_record_h5",
+    "set_root_attrs",
 ]
 
 FORMAT = "labqc-trace"
@@ -90,6 +91,13 @@ class TraceWriter:
         HDF5 chunk length [samples].
 
     Use as a context manager; leaving it by an exception finishes the file as incomplete.
+
+    Attributes
+    ----------
+    n, n_invalid : int
+        Samples appended so far, and how many of them are not valid.
+    t_last : float or None
+        Time [s] of the last sample appended.
     """
 
     def __init__(self, path, *, sample_rate: float, raw=("distance", "counter", "timestamp"),
@@ -99,6 +107,8 @@ class TraceWriter:
 
         self.path = Path(path)
         self.n = 0
+        self.n_invalid = 0
+        self.t_last: float | None = None
         self.n_faults = 0
         self.finished = False
         self.raw = tuple(raw)
@@ -193,6 +203,8 @@ class TraceWriter:
             d[self.n:] = np.asarray(arr, dtype=d.dtype)
             d.flush()
         self.n += m
+        self.n_invalid += m - int(np.count_nonzero(np.asarray(valid)))
+        self.t_last = float(np.asarray(time)[-1])
 
     def fault(self, t: float | None, kind: str, detail: str) -> None:
         """Log a fault (lost samples, resync, error values, disconnect...) and flush it."""
@@ -227,6 +239,15 @@ class TraceWriter:
             for name, a in (groups or {}).items():
                 grp = f.require_group(name)
                 _set_attrs(grp, a)
+
+
+def set_root_attrs(path, attrs: dict[str, Any]) -> None:
+    """Add or replace root attributes of a finished trace file (stored as the writer does:
+    dicts and lists as JSON text, None values skipped)."""
+    import h5py
+
+    with h5py.File(Path(path), "r+") as f:
+        _set_attrs(f, attrs)
 
 
 @dataclass(frozen=True, eq=False)
