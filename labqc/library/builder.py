@@ -33,6 +33,7 @@ import numpy as np
 
 from labqc._version import __version__
 from labqc.errors import LabqcError, NoReboundError
+from labqc.io.atomic import atomic_write_text
 from labqc.library.grid import GridSpec, TableSpec, default_grid
 from labqc.library.groups import RESPONSES, material_for, modulus_for_u_el
 from labqc.library.interp import subgrid_error
@@ -289,11 +290,7 @@ class _Checkpoint:
                                 "created_utc": datetime.now(UTC).isoformat(),
                                 "labqc": __version__})]
         # rewrite without a possibly truncated last line, then append
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write("\n".join(good) + "\n")
-        os.replace(tmp, path)
+        atomic_write_text(path, "\n".join(good) + "\n")
         self._fh = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed in close()
         self._last_sync = time.monotonic()
 

@@ -22,7 +22,6 @@ Files are written to a temporary name and renamed, so a crash never leaves half 
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from labqc.errors import LabqcError
+from labqc.io.atomic import atomic_path
 from labqc.library.grid import GridSpec, TableSpec
 from labqc.library.groups import (
     MODULUS_KEYS,
@@ -130,10 +130,8 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
     import h5py
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     comp = {"compression": "gzip", "compression_opts": 6, "shuffle": True}
-    try:
+    with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
             f.attrs["schema_version"] = SCHEMA_VERSION
@@ -191,10 +189,6 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
                     "estimate, docs/library.md); add the solver tolerance for the total")
                 for name in RESPONSES:
                     ge.create_dataset(name, data=t.error[name], **comp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

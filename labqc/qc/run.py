@@ -9,8 +9,8 @@ from pathlib import Path
 
 from labqc._json import to_jsonable as _jsonable
 from labqc.errors import LabqcError
+from labqc.io.atomic import atomic_write_text
 from labqc.qc.evaluate import evaluate_lot
-from labqc.qc.files import atomic_write_text
 from labqc.qc.register import (
     control_from_register,
     default_register_path,

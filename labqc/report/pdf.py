@@ -6,7 +6,7 @@ import datetime as _dt
 from pathlib import Path
 
 from labqc.errors import LabqcError
-from labqc.qc.files import atomic_path
+from labqc.io.atomic import atomic_path
 
 __all__ = ["report_figures", "write_report", "save_pages_png"]
 
@@ -69,6 +69,7 @@ def save_pages_png(result, folder: str | Path, dpi: int = 100) -> list[Path]:
     out = []
     for k, (_title, fig) in enumerate(report_figures(result), 1):
         p = folder / f"page-{k:02d}.png"
-        fig.savefig(p, dpi=dpi)
+        with atomic_path(p) as tmp:  # the temporary name ends in .tmp: say the format
+            fig.savefig(tmp, dpi=dpi, format="png")
         out.append(p)
     return out
