@@ -24,6 +24,8 @@ from labqc.library.grid import Axis, GridSpec, TableSpec, pi_axis
 from labqc.library.groups import RESPONSES, elastic_scales, material_for, pi_groups
 from labqc.library.store import SCHEMA_VERSION, read_library
 from labqc.solvers import Impactor, Specimen, simulate
+from tests.processes import alive as _alive
+from tests.processes import children as _children
 
 TOL = 1e-3
 
@@ -199,7 +201,8 @@ def test_interrupted_build_resumes_without_recomputing(tmp_path, monkeypatch):
 
 
 def test_killed_build_process_resumes(tmp_path, monkeypatch):
-    """A build killed by SIGKILL (possibly mid-line) resumes from its checkpoint."""
+    """A build killed by SIGKILL (possibly mid-line) resumes from its checkpoint, and its
+    worker processes do not compute on as orphans."""
     out = tmp_path / "k.h5"
     script = textwrap.dedent(f"""
         from labqc.library import build_library, BuildSettings
@@ -219,8 +222,20 @@ def test_killed_build_process_resumes(tmp_path, monkeypatch):
         if proc.poll() is not None:
             break
         time.sleep(0.05)
+    linux = sys.platform.startswith("linux") and os.path.isdir("/proc")
+    workers = _children(proc.pid) if linux else []
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    if linux:
+        assert proc.returncode == -signal.SIGKILL, "the build finished before it was killed"
+        assert len(workers) == 2, f"expected the 2 pool workers, found {workers}"
+        t_end = time.monotonic() + 10.0
+        while any(_alive(p) for p in workers) and time.monotonic() < t_end:
+            time.sleep(0.05)
+        left = [p for p in workers if _alive(p)]
+        for p in left:  # do not leave them to the rest of the suite
+            os.kill(p, signal.SIGKILL)
+        assert not left, f"worker processes {left} outlived the killed build by 10 s"
     assert not out.exists(), "killed before the end: no library file"
     lines = ck.read_text().splitlines()
     n_done = 0

@@ -9,8 +9,9 @@ the characteristic time set to tau = Pi_tau_theta * theta (:func:`groups.materia
   modulus chosen so that chi = sqrt(R*u_el)/H takes the node value; chi = 0 is the
   half-space.
 
-Execution: in-process (``workers=1``), local processes (``ProcessPoolExecutor``, default) or
-a Dask distributed cluster (``scheduler="tcp://..."``; Dask is imported only then). Results
+Execution (:class:`labqc.runner.TaskRunner`): in-process (``workers=1``), local processes
+(default; they exit if the build process dies) or a Dask distributed cluster
+(``scheduler="tcp://..."``; Dask is imported only then). Results
 stream into an append-only JSON-lines checkpoint, so an interrupted build resumes without
 recomputing finished points; the HDF5 file is written at the end, atomically.
 """
@@ -38,6 +39,8 @@ from labqc.library.grid import GridSpec, TableSpec, default_grid
 from labqc.library.groups import RESPONSES, material_for, modulus_for_u_el
 from labqc.library.interp import subgrid_error
 from labqc.library.store import DIAGNOSTICS, TableData, write_library
+from labqc.materials.registry import model_info
+from labqc.runner import TaskRunner
 from labqc.solvers import Impactor, Specimen, simulate
 
 __all__ = [
@@ -132,9 +135,15 @@ def _is_no_rebound(exc: Exception) -> bool:
 
 
 def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_theta: float,
-                   tol: float, settings: BuildSettings, layer_solver: Callable | None = None
-                   ) -> tuple[int, list[float], list[float], str]:
+                   tol: float, settings: BuildSettings, layer_solver: Callable | None = None,
+                   fixed=None) -> tuple[int, list[float], list[float], str]:
     """Simulate one grid node.
+
+    ``shape`` is the model's shape value (None without one) or, for a table with axes of
+    fixed parameters, a dict ``{"shape": value, name: value, ...}`` of all of them
+    (:func:`_point_args`); ``fixed`` gives the fixed parameters' values otherwise
+    (e.g. ``{"q": 0.5}``). The material is built by :func:`groups.material_for` from the
+    model's registry declaration.
 
     Returns
     -------
@@ -149,6 +158,9 @@ def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_t
     """
     t0 = time.perf_counter()
     nan6 = [math.nan] * len(RESPONSES)
+    if isinstance(shape, dict):  # a node of a table with fixed-parameter axes
+        fixed = {**(fixed or {}), **{k: v for k, v in shape.items() if k != "shape"}}
+        shape = shape.get("shape")
     layered = kind != "halfspace" and chi != 0.0
     solver = None
     if layered:  # resolved outside the try: a missing solver must stop the build
@@ -157,7 +169,7 @@ def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_t
         if not layered:
             s = settings
             mat = material_for(model, shape, Pi_tau_theta, R=s.R, M=s.M, V=s.V, E_ref=s.E_ref,
-                               nu=nu)
+                               nu=nu, fixed=fixed)
             res = simulate(mat, Impactor(R=s.R, M=s.M, V=s.V), Specimen(), tol=tol,
                            method=s.method)
         else:
@@ -165,7 +177,7 @@ def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_t
             u_el = (chi * s.layer_H) ** 2 / s.layer_R
             E = modulus_for_u_el(u_el, s.layer_R, s.M, s.V) * (1.0 - nu * nu)
             mat = material_for(model, shape, Pi_tau_theta, R=s.layer_R, M=s.M, V=s.V,
-                               E_ref=E, nu=nu)
+                               E_ref=E, nu=nu, fixed=fixed)
             res = solver(mat, Impactor(R=s.layer_R, M=s.M, V=s.V),
                          Specimen(thickness=s.layer_H, base=kind.split("-", 1)[1]), tol=tol)
     except (ValueError, ArithmeticError) as exc:  # LabqcError/SimulationError included;
@@ -194,10 +206,13 @@ def _default_layer_solver():
 
 
 def _point_args(spec: TableSpec, flat: int):
-    """(shape, chi, nu, Pi_tau_theta) of a node of a table."""
+    """(shape, chi, nu, Pi_tau_theta) of a node of a table; shape is a dict with the fixed
+    parameters' values too for a table with their axes (see :func:`evaluate_point`)."""
     idx = np.unravel_index(flat, spec.shape)
     vals = {a.name: a.values[i] for a, i in zip(spec.axes, idx, strict=True)}
-    return vals.get("shape"), vals.get("chi", 0.0), vals.get("nu", 0.0), vals["Pi_tau_theta"]
+    fixed = {f: vals[f] for f in model_info(spec.model).fixed}
+    shape = {"shape": vals.get("shape"), **fixed} if fixed else vals.get("shape")
+    return shape, vals.get("chi", 0.0), vals.get("nu", 0.0), vals["Pi_tau_theta"]
 
 
 def _batches(spec: TableSpec, batch_size: int) -> list[range]:
@@ -382,74 +397,6 @@ def _fmt_time(s: float) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# execution backends
-# ---------------------------------------------------------------------------------------------
-def _check_reachable(scheduler) -> None:
-    """Fail fast (instead of Dask's 20 s connect timeout) if a tcp:// scheduler is not there."""
-    import socket
-    from urllib.parse import urlsplit
-
-    if not isinstance(scheduler, str) or not scheduler.startswith("tcp://"):
-        return
-    try:
-        u = urlsplit(scheduler)
-        host, port = u.hostname, u.port
-    except ValueError:
-        host = port = None
-    if not host or not port:
-        raise LabqcError(f"scheduler address must look like tcp://HOST:PORT, got {scheduler!r}")
-    try:
-        socket.create_connection((host, port), timeout=5.0).close()
-    except OSError as exc:
-        raise LabqcError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}") from None
-
-
-def _run(tasks: list[tuple[Callable, tuple]], on_result: Callable, backend: str, workers: int,
-         scheduler: str | None) -> None:
-    """Run ``fn(*args)`` for every task, calling ``on_result`` in this process as they finish."""
-    if not tasks:
-        return
-    if backend == "serial":
-        for fn, args in tasks:
-            on_result(fn(*args))
-        return
-    if backend == "local":
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        ex = ProcessPoolExecutor(max_workers=workers)
-        try:
-            futs = [ex.submit(fn, *args) for fn, args in tasks]
-            for fut in as_completed(futs):
-                on_result(fut.result())
-        except BaseException:
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
-        ex.shutdown(wait=True)
-        return
-    # Dask distributed
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise LabqcError("a Dask scheduler needs the optional dependency dask[distributed] "
-                         "(pip install 'labqc[dist]')") from None
-    _check_reachable(scheduler)
-    try:
-        client = Client(scheduler, timeout="20s")
-    except (OSError, TimeoutError) as exc:
-        raise LabqcError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}") from None
-    try:
-        futs = [client.submit(fn, *args, pure=False) for fn, args in tasks]
-        try:
-            for fut in as_completed(futs):
-                on_result(fut.result())
-        except BaseException:
-            client.cancel(futs)
-            raise
-    finally:
-        client.close()
-
-
-# ---------------------------------------------------------------------------------------------
 # assembling tables
 # ---------------------------------------------------------------------------------------------
 def _columns_needing_limit(spec: TableSpec, status: np.ndarray):
@@ -592,31 +539,33 @@ def build_library(grid: GridSpec | None = None, out=None, *, workers: int | None
             raise KeyboardInterrupt(f"stopped after {n_new} points (stop_after)")
 
     interrupted = False
+    streamed = {"on_result": lambda _i, records: on_result(records)}
     try:
-        # 1. grid nodes, in batches along Pi_tau_theta (consecutive nodes share FE geometry)
-        tasks = []
-        for spec in grid.tables:
-            for chunk in _batches(spec, int(settings.batch_size)):
-                todo = [i for i in chunk if (spec.table_id, i) not in ck.points]
-                if todo:
-                    nodes = [(i, *_point_args(spec, i)) for i in todo]
-                    tasks.append((_evaluate_batch, (spec.table_id, spec.model, spec.kind,
-                                                    spec.tol, nodes, settings, layer_solver)))
-        _run(tasks, on_result, backend, n_workers, scheduler)
-        # 2. no-rebound limits, by bisection between the bracketing nodes
-        tasks = []
-        for spec in grid.tables:
-            status = np.array([ck.points[(spec.table_id, i)]["status"]
-                               for i in range(spec.size)]).reshape(spec.shape)
-            x = spec.axes[-1].values
-            for col, k0, k1 in _columns_needing_limit(spec, status):
-                if (spec.table_id, col) in ck.limits:
-                    continue
-                shape, chi, nu, _ = _point_args(spec, col * spec.shape[-1])
-                tasks.append((_bisect_limit, (spec.table_id, spec.model, spec.kind, spec.tol,
-                                              col, shape, chi, nu, x[k0], x[k1], settings,
-                                              layer_solver)))
-        _run(tasks, on_result, backend, n_workers, scheduler)
+        with TaskRunner(n_workers if scheduler is None else None, scheduler) as runner:
+            # 1. grid nodes, in batches along Pi_tau_theta (consecutive nodes share FE
+            # geometry)
+            calls = []
+            for spec in grid.tables:
+                for chunk in _batches(spec, int(settings.batch_size)):
+                    todo = [i for i in chunk if (spec.table_id, i) not in ck.points]
+                    if todo:
+                        nodes = [(i, *_point_args(spec, i)) for i in todo]
+                        calls.append((spec.table_id, spec.model, spec.kind, spec.tol, nodes,
+                                      settings, layer_solver))
+            runner.map(_evaluate_batch, calls, **streamed)
+            # 2. no-rebound limits, by bisection between the bracketing nodes
+            calls = []
+            for spec in grid.tables:
+                status = np.array([ck.points[(spec.table_id, i)]["status"]
+                                   for i in range(spec.size)]).reshape(spec.shape)
+                x = spec.axes[-1].values
+                for col, k0, k1 in _columns_needing_limit(spec, status):
+                    if (spec.table_id, col) in ck.limits:
+                        continue
+                    shape, chi, nu, _ = _point_args(spec, col * spec.shape[-1])
+                    calls.append((spec.table_id, spec.model, spec.kind, spec.tol, col, shape,
+                                  chi, nu, x[k0], x[k1], settings, layer_solver))
+            runner.map(_bisect_limit, calls, **streamed)
     except KeyboardInterrupt:
         interrupted = True
         raise

@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Callable
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from labqc.errors import LabqcError
+from labqc.runner import TaskRunner, forks, resolve_workers
 
 __all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers", "warm_up"]
 
@@ -69,6 +69,7 @@ def _truncated_h5(path: str) -> str | None:
 def _rig_summary(cal) -> dict[str, Any]:
     s = cal.sensor
     return {"name": cal.name, "M": cal.M, "R": cal.R, "friction_force": cal.friction_force,
+            "profile": cal.impactor.shape,
             "sensor_model": s.model, "measuring_range": s.measuring_range,
             "sample_rate": s.sample_rate, "surface_position": s.surface_position,
             "sign": s.sign, "scale": s.scale, "offset": s.offset,
@@ -85,7 +86,8 @@ def _meta_summary(meta: dict[str, Any]) -> dict[str, Any]:
     sim = meta.get("simulation")
     if isinstance(sim, dict):
         out["simulation"] = {k: sim[k] for k in ("foam", "foam_params", "V", "u_max", "t_u",
-                                                 "v_final") if k in sim}
+                                                 "v_final", "material", "impactor",
+                                                 "specimen") if k in sim}
     return out
 
 
@@ -324,173 +326,22 @@ def warm_up(identification: dict[str, Any] | None = None) -> float:
 
 def _forks() -> bool:
     """Do new local worker processes start by fork (and so inherit this process' state)?"""
-    import multiprocessing
-
-    return multiprocessing.get_context().get_start_method() == "fork"
+    return forks()
 
 
 # --------------------------------------------------------------------------- execution
 
 
-def resolve_workers(workers: int | None, n_tasks: int) -> int:
-    """Worker processes to use: ``workers`` (1 = this process), default all CPUs, never more
-    than the tasks."""
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise LabqcError(f"workers must be an integer >= 1, got {workers!r}")
-    return max(1, min(workers, n_tasks))
-
-
-class _Runner:
-    """Runs batches of calls: serial, local process pool or Dask, reusing the pool.
-
-    In the local pool a call whose worker process dies (a crash in a C library on a corrupt
-    file) or that does not finish within ``timeout`` seconds gets ``on_fail(args, reason)``
-    as its result; the other calls go on (a dead or stuck pool is replaced).
-    """
-
-    def __init__(self, workers: int | None, scheduler: str | None,
-                 warm: Callable[[], Any] | None = None):
-        self.workers, self.scheduler = workers, scheduler
-        self.warm = warm
-        self.warm_s: float | None = None
-        self.pool = None
-        self.client = None
-        self.backend = "dask" if scheduler else "serial"
-        self.n_workers = 0
-
-    def __enter__(self):
-        if self.scheduler:
-            try:
-                from distributed import Client
-            except ImportError:
-                raise LabqcError("a Dask scheduler needs the optional dependency "
-                                 "dask[distributed] (pip install 'labqc[dist]')") from None
-            try:
-                self.client = Client(self.scheduler, timeout="20s")
-            except (OSError, TimeoutError) as exc:
-                raise LabqcError(f"cannot connect to the Dask scheduler {self.scheduler!r}: "
-                                 f"{exc}") from None
-            self.n_workers = len(self.client.scheduler_info().get("workers", {}))
-        return self
-
-    def __exit__(self, *exc):
-        self._close_pool(kill=bool(exc and exc[0]))
-        if self.client is not None:
-            self.client.close()
-        return False
-
-    def _new_pool(self, n: int):
-        from concurrent.futures import ProcessPoolExecutor
-
-        if self.warm is not None and self.warm_s is None and WARM_START_WORKERS and _forks():
-            t0 = time.perf_counter()
-            self.warm()
-            self.warm_s = time.perf_counter() - t0
-        self.pool = ProcessPoolExecutor(max_workers=n)
-        self.backend, self.n_workers = "local", n
-
-    def _close_pool(self, kill: bool = False) -> None:
-        if self.pool is None:
-            return
-        if kill:  # stuck workers: stop them, the pool cannot
-            for proc in list(getattr(self.pool, "_processes", {}).values()):
-                proc.terminate()
-        self.pool.shutdown(wait=not kill, cancel_futures=True)
-        self.pool = None
-
-    def map(self, fn: Callable, calls: list[tuple], progress: Callable | None = None,
-            on_fail: Callable[[tuple, str], Any] | None = None,
-            timeout: float | None = None) -> list:
-        """``[fn(*args) for args in calls]``, in the order of ``calls``."""
-        results: list[Any] = [None] * len(calls)
-        if not calls:
-            return results
-        total = len(calls)
-        if self.client is not None:
-            futs = [self.client.submit(fn, *args, pure=False) for args in calls]
-            from distributed import as_completed
-
-            index = {f.key: i for i, f in enumerate(futs)}
-            for done, fut in enumerate(as_completed(futs), 1):
-                results[index[fut.key]] = fut.result()
-                if progress:
-                    progress(done, total)
-            return results
-        n = resolve_workers(self.workers, total)
-        if n == 1 and self.pool is None:
-            self.n_workers = max(self.n_workers, 1)
-            for i, args in enumerate(calls):
-                results[i] = fn(*args)
-                if progress:
-                    progress(i + 1, total)
-            return results
-        from concurrent.futures import FIRST_COMPLETED, wait
-        from concurrent.futures.process import BrokenProcessPool
-
-        size = resolve_workers(self.workers, 10**6)
-        pending = list(range(total))
-        done_n = 0
-        solo = False  # after a crash: one call at a time, to find the one that kills
-        while pending:
-            if self.pool is None:
-                self._new_pool(1 if solo else size)
-            batch = pending[:1] if solo else pending
-            futs = {self.pool.submit(fn, *calls[i]): i for i in batch}
-            started = time.monotonic()
-            broken = False
-            while futs:
-                budget = None if timeout is None else max(
-                    timeout * math.ceil(len(batch) / self.n_workers) -
-                    (time.monotonic() - started), 0.0)
-                finished, _ = wait(futs, timeout=budget, return_when=FIRST_COMPLETED)
-                if not finished:  # stuck: every unfinished call of the batch times out
-                    for i in futs.values():
-                        results[i] = self._failed(on_fail, calls[i], f"did not finish within "
-                                                  f"{timeout:g} s (the worker was stopped)")
-                        pending.remove(i)
-                        done_n += 1
-                    self._close_pool(kill=True)
-                    futs = {}
-                    break
-                for f in finished:
-                    i = futs.pop(f)
-                    try:
-                        results[i] = f.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        if solo:
-                            results[i] = self._failed(
-                                on_fail, calls[i], "the worker process died while handling "
-                                "it (a crash, e.g. in a C library reading a corrupt file)")
-                        else:
-                            continue
-                    pending.remove(i)
-                    done_n += 1
-                    if progress:
-                        progress(done_n, total)
-                if broken:
-                    self._close_pool(kill=True)
-                    solo = True
-                    break
-        if solo:  # the next batch gets a full-size pool again
-            self._close_pool()
-        return results
-
-    @staticmethod
-    def _failed(on_fail, args, reason):
-        if on_fail is None:
-            raise LabqcError(f"a worker task failed: {reason}")
-        return on_fail(args, reason)
+class _Runner(TaskRunner):
+    """The QC's runner (kept for existing imports): :class:`labqc.runner.TaskRunner`."""
 
 
 def run_tasks(workers: int | None = None, scheduler: str | None = None,
               warm: Callable[[], Any] | None = None) -> _Runner:
-    """A context manager whose ``map(fn, calls)`` runs the calls (see module docstring).
+    """A context manager whose ``map(fn, calls)`` runs the calls (:mod:`labqc.runner`).
 
     ``warm``: called once in this process before a local process pool is first forked
-    (e.g. ``functools.partial(warm_up, ...)``), so that the workers start warm.
+    (e.g. ``functools.partial(warm_up, ...)``), so that the workers start warm (not when
+    :data:`WARM_START_WORKERS` is off).
     """
-    return _Runner(workers, scheduler, warm)
-
+    return _Runner(workers, scheduler, warm if WARM_START_WORKERS else None)
