@@ -86,17 +86,21 @@ def simulate(
         list[str] | None,
         typer.Option("--param", "-p", help="material parameter KEY=VALUE in SI units (repeat)"),
     ] = None,
-    R: Annotated[float | None, typer.Option("--R", help="impactor radius [m] (default 0.025)")
+    R: Annotated[float | None, typer.Option(
+        "--R", help="impactor radius [m] (default: the rig's, else the reference rig's)")] = None,
+    M: Annotated[float | None, typer.Option(
+        "--M", help="impactor (sled) mass [kg] (default: the rig's, else the reference rig's)")
                  ] = None,
-    M: Annotated[float | None, typer.Option("--M", help="impactor (sled) mass [kg] (default 6.28)")
-                 ] = None,
-    V: Annotated[float, typer.Option("--V", help="impact velocity [m/s]")] = 0.285,
+    V: Annotated[float | None, typer.Option(
+        "--V", help="impact velocity [m/s] (default: the rig's nominal velocity)")] = None,
     friction: Annotated[
-        float | None, typer.Option(help="constant rail friction force [N] (default 0)")
+        float | None, typer.Option(help="constant rail friction force [N] (default: the rig's; "
+                                        "0 without --rig)")
     ] = None,
     shape: Annotated[
-        str, typer.Option(help="impactor profile: paraboloid or sphere")
-    ] = "paraboloid",
+        str | None, typer.Option(help="impactor profile: paraboloid or sphere (default: the "
+                                      "rig's; paraboloid without --rig)")
+    ] = None,
     thickness: Annotated[
         float | None, typer.Option(help="specimen thickness [m]; inf for a half-space (default)")
     ] = None,
@@ -119,28 +123,25 @@ def simulate(
     from labqc.solvers import Impactor, Specimen
     from labqc.solvers import simulate as run
 
-    params = parse_params(param)
-    defaults = {"R": 0.025, "M": 6.28, "friction": 0.0, "thickness": math.inf,
-                "radius": math.inf, "base": "bonded"}
-    if rig is not None:
-        from labqc.calibration import load_rig
+    from labqc.rig import load_rig, reference_rig
 
-        cal = load_rig(rig)
-        defaults.update(R=cal.R, M=cal.M, friction=cal.friction_force,
-                        thickness=cal.specimen.thickness, radius=cal.specimen.radius,
-                        base=cal.specimen.base)
-        params.setdefault("nu", cal.specimen.nu)
-    given = {"R": R, "M": M, "friction": friction, "thickness": thickness, "radius": radius,
-             "base": base}
-    opt = {k: (v if v is not None else defaults[k]) for k, v in given.items()}
-    if thickness is not None and math.isinf(thickness) and radius is None:
-        opt["radius"] = math.inf  # asking for a half-space overrides the rig's block size
+    params = parse_params(param)
+    if rig is not None:
+        r0 = load_rig(rig)
+        params.setdefault("nu", r0.specimen.nu)
+    else:  # the reference impactor, no friction, paraboloid, on a half-space
+        r0 = reference_rig()
+        r0 = r0.with_changes(friction=0.0, profile="paraboloid", specimen=Specimen())
+    imp = r0.impactor
+    imp = Impactor(R=imp.R if R is None else R, M=imp.M if M is None else M,
+                   V=imp.V if V is None else V,
+                   friction=imp.friction if friction is None else friction,
+                   shape=imp.shape if shape is None else shape)
+    spec = r0.specimen.with_changes(thickness=thickness, radius=radius, base=base)
     if nu is not None:
         params["nu"] = nu
     mat = material(model, **params)
-    res = run(mat, Impactor(R=opt["R"], M=opt["M"], V=V, friction=opt["friction"], shape=shape),
-              Specimen(thickness=opt["thickness"], radius=opt["radius"], base=opt["base"]),
-              tol=tol)
+    res = run(mat, imp, spec, tol=tol)
     summary = res.summary()
     if as_json:
         typer.echo(json.dumps(to_jsonable(summary)))
@@ -203,6 +204,21 @@ def _print_shot(res, as_json: bool) -> None:
         typer.echo(f"figure     {res.quicklook}")
 
 
+def _sim_port_with_rig(port: str, rig: str) -> str:
+    """A ``sim://`` port simulates the rig given by ``--rig`` (its impactor and specimen)
+    unless the URL names its own ``calib`` file."""
+    from pathlib import Path
+    from urllib.parse import parse_qsl, quote, urlsplit
+
+    parts = urlsplit(port)
+    if parts.scheme.lower() != "sim" or any(k == "calib" for k, _ in parse_qsl(parts.query)):
+        return port
+    calib = "calib=" + quote(str(Path(rig).resolve()), safe="/")
+    sep = "&" if parts.query else ""
+    base = port.split("?", 1)[0]
+    return f"{base}?{parts.query}{sep}{calib}"
+
+
 @app.command("acquire")
 @clean_errors
 def acquire_cmd(
@@ -227,6 +243,7 @@ def acquire_cmd(
 
     settings = AcquisitionSettings(pretrigger_s=pretrigger, max_duration_s=timeout,
                                    post_rebound_s=post)
+    port = _sim_port_with_rig(port, rig)
     show, done = _progress_printer(quiet or as_json)
     try:
         res = acquire(port, rig, out, launcher=None if launcher == "none" else launcher,

@@ -35,9 +35,21 @@ __all__ = [
 ]
 
 
+def _ref(attr: str):
+    def get():
+        from labqc.rig import reference_rig
+
+        return getattr(reference_rig().impactor, attr)
+
+    return get
+
+
 @dataclass(frozen=True)
 class RigPhysics:
     """Everything the contact computation needs (hashable, so results can be cached).
+
+    The defaults are the reference rig's (read from its calibration file); the simulated
+    rig fills every field from the rig file it is given (:class:`drivers.sim.rig.SimRig`).
 
     Attributes
     ----------
@@ -52,28 +64,46 @@ class RigPhysics:
     foam : str
         Material model name for ``labqc.materials.material`` (``"SRKV"``, ``"ELASTIC"``...).
     foam_params : tuple of (name, value)
-        Material parameters in SI units.
+        Material parameters in SI units (``nu`` among them when the foam has one).
     thickness : float
         Specimen thickness [m] (``inf``: half-space).
     base : str
         ``"bonded"`` or ``"frictionless"``.
     tol : float
         Tolerance handed to the solver.
+    radius : float
+        Specimen lateral radius [m] (``inf``: unbounded; always for a half-space).
+    shape : str
+        Impactor profile, ``"sphere"`` or ``"paraboloid"``.
     """
 
-    M: float = 6.28
-    R: float = 0.025
-    friction: float = 0.42076
-    V: float = 0.285
+    M: float = field(default_factory=_ref("M"))
+    R: float = field(default_factory=_ref("R"))
+    friction: float = field(default_factory=_ref("friction"))
+    V: float = field(default_factory=_ref("V"))
     foam: str = "SRKV"
     foam_params: tuple[tuple[str, float], ...] = (("E_inf", 165e3), ("gamma", 0.97), ("tau", 0.76))
     thickness: float = math.inf
     base: str = "bonded"
     tol: float = 1e-4
+    radius: float = math.inf
+    shape: str = field(default_factory=_ref("shape"))
 
     @property
     def params(self) -> dict[str, float]:
         return dict(self.foam_params)
+
+    def ground_truth(self) -> dict[str, Any]:
+        """The simulated test in full: material, impactor (with profile), specimen (SI)."""
+        p = self.params
+        return {
+            "material": {"model": self.foam, **p},
+            "impactor": {"R": self.R, "M": self.M, "V": self.V, "friction": self.friction,
+                         "shape": self.shape},
+            "specimen": {"thickness": self.thickness, "radius": self.radius,
+                         "base": self.base, "nu": float(p.get("nu", 0.0))},
+            "solver_tol": self.tol,
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,10 +213,10 @@ def solver_contact(phys: RigPhysics) -> ContactPath:
     from labqc.solvers import Impactor, Specimen, simulate
 
     mat = material(phys.foam, **phys.params)
-    spec = Specimen() if math.isinf(phys.thickness) else Specimen(thickness=phys.thickness,
-                                                                   base=phys.base)
-    r = simulate(mat, Impactor(R=phys.R, M=phys.M, V=phys.V, friction=phys.friction), spec,
-                 tol=phys.tol)
+    spec = Specimen(base=phys.base).with_changes(
+        thickness=phys.thickness, radius=None if math.isinf(phys.thickness) else phys.radius)
+    r = simulate(mat, Impactor(R=phys.R, M=phys.M, V=phys.V, friction=phys.friction,
+                               shape=phys.shape), spec, tol=phys.tol)
     tc = float(r.t_contact)
     keep = r.t < tc
     u_end, v_end, _ = r.interpolate(np.array([tc]))

@@ -6,12 +6,17 @@ optional; SI units):
 
 =================  ===========================================================================
 ``calib``          rig calibration file (default ``calibration/rig-reference.toml``): M, R,
-                   friction, sensor model, measuring range, sign/offset/scale, surface position
-``v``              impact velocity [m/s] (0.285)
+                   friction, impactor profile, nominal velocity, sensor model, measuring
+                   range, sign/offset/scale, surface position, and the specimen (thickness,
+                   radius, nu, base) -- the simulated rig simulates what the rig file says
+``v``              impact velocity [m/s] (the rig file's nominal ``V_m_s``)
 ``foam``           material model for ``labqc.materials.material`` (``SRKV``); any other
                    unknown numeric option is a material parameter (``E_inf=165e3&gamma=0.97``)
 ``contact``        ``auto`` (solver, else Hertz) | ``solver`` | ``hertz``
-``thickness``      specimen thickness [m] for the solver (``inf``: half-space, the default)
+``thickness``      specimen thickness [m] (``inf``: half-space); default: the rig file's
+``radius``         specimen lateral radius [m]; default: the rig file's (inf for a half-space)
+``base``           ``bonded`` | ``frictionless``; default: the rig file's
+``profile``        impactor profile ``sphere`` | ``paraboloid``; default: the rig file's
 ``tol``            solver tolerance (1e-4)
 ``rate``           initial measuring rate [Hz] (the calibration's sample rate)
 ``baud``           line speed [Bd] (921600); blocks beyond it are dropped and flagged
@@ -56,11 +61,11 @@ _FLOAT_OPTS = {
     "v": (0.01, 5.0), "tol": (1e-8, 1e-1), "rate": (1.0, 100_000.0), "noise": (0.0, 1e-3),
     "rest": (-10.0, 10.0), "stroke": (1e-4, 0.1), "latency": (0.0, 1.0),
     "dropout": (0.0, 1.0), "garbage": (0.0, 1.0), "lose": (0.0, 1.0),
-    "disconnect": (0.0, 3600.0), "thickness": (1e-3, math.inf),
+    "disconnect": (0.0, 3600.0), "thickness": (1e-3, math.inf), "radius": (1e-3, math.inf),
 }
 _INT_OPTS = {"baud": (9600, 12_000_000), "seed": (0, 2**32 - 1), "realtime": (0, 1),
              "dropout_len": (1, 10_000), "error_code": (262075, 262082), "strict": (0, 1)}
-_STR_OPTS = {"calib", "foam", "contact", "interlock", "id", "model", "serial"}
+_STR_OPTS = {"calib", "foam", "contact", "interlock", "id", "model", "serial", "base", "profile"}
 _DEFAULT_FOAMS = {
     "SRKV": {"E_inf": 165e3, "gamma": 0.97, "tau": 0.76},
     "ELASTIC": {"E": 165e3},
@@ -116,6 +121,10 @@ class SimConfig:
             raise _err(f"contact={opts['contact']!r}; allowed: {' | '.join(CONTACT_FUNCTIONS)}")
         if "interlock" in opts and opts["interlock"] not in ("open", "closed"):
             raise _err(f"interlock={opts['interlock']!r}; allowed: open | closed")
+        for key, allowed in (("base", ("bonded", "frictionless")),
+                             ("profile", ("sphere", "paraboloid"))):
+            if key in opts and opts[key] not in allowed:
+                raise _err(f"{key}={opts[key]!r}; allowed: {' | '.join(allowed)}")
         return cls(opts, foam)
 
 
@@ -217,11 +226,17 @@ class SimRig:
         surface = cal.sensor.surface_position
         if surface is None:  # no calibrated surface: put it 60 % into the measuring range
             surface = float(cal.sensor.to_position(0.6 * cal.sensor.measuring_range))
+        # the specimen and impactor are the rig file's; URL options override them
+        spec = cal.specimen.with_changes(thickness=config.get("thickness"),
+                                         radius=config.get("radius"), base=config.get("base"))
+        if spec.nu:
+            params.setdefault("nu", spec.nu)  # the foam's Poisson ratio is the specimen's
+        imp = cal.impactor
         self.physics = RigPhysics(
-            M=cal.M, R=cal.R, friction=cal.friction_force, V=config.get("v", 0.285),
+            M=imp.M, R=imp.R, friction=imp.friction, V=config.get("v", imp.V),
             foam=foam, foam_params=tuple(sorted(params.items())),
-            thickness=config.get("thickness", math.inf), base=cal.specimen.base,
-            tol=config.get("tol", 1e-4),
+            thickness=spec.thickness, radius=spec.radius, base=spec.base,
+            shape=config.get("profile", imp.shape), tol=config.get("tol", 1e-4),
         )
         contact_fn = CONTACT_FUNCTIONS[config.get("contact", "auto")]
         self.contact = contact_fn(self.physics)
@@ -270,6 +285,9 @@ class SimRig:
         out["foam_params"] = dict(self.physics.foam_params)
         out["t_fire_sensor_s"] = self.t_fire
         out["M"], out["R"], out["friction"] = self.physics.M, self.physics.R, self.physics.friction
+        out.update(self.physics.ground_truth())
+        out["rig_file"] = self.calibration.source
+        out["rig_sha256"] = self.calibration.sha256
         return out
 
     def device(self, name: str):

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from labqc.errors import LabqcError
-from labqc.solvers import Impactor, Specimen
+from labqc.rig import Impactor, Specimen, reference_rig
 
 __all__ = ["RigSetup", "ImpactData", "FEATURES"]
 
@@ -37,9 +37,23 @@ def _num(name: str, v, unit: str, *, positive: bool = True, allow_inf: bool = Fa
     return x
 
 
+def _ref_R() -> float:
+    return reference_rig().impactor.R
+
+
+def _ref_M() -> float:
+    return reference_rig().impactor.M
+
+
 @dataclass(frozen=True)
 class RigSetup:
-    """Impactor and specimen of the tests (SI units).
+    """Impactor and specimen of the tests (SI units): the part of a :class:`labqc.rig.Rig`
+    that identification needs, with the impactor and specimen validated by the rig
+    description's own types (:class:`~labqc.rig.Impactor`, :class:`~labqc.rig.Specimen`).
+
+    Build it from a rig with :meth:`from_rig` (profile, specimen and friction as the rig file
+    says); ``RigSetup()`` is the reference rig's impactor with a paraboloid profile on a
+    half-space and no friction (the master curves' own conditions).
 
     Attributes
     ----------
@@ -51,7 +65,8 @@ class RigSetup:
         Nominal rail friction [N]; used only when an impact does not carry its measured
         friction deceleration.
     shape : {"paraboloid", "sphere"}
-        Impactor profile used by the simulations (the master curves are paraboloid).
+        Impactor profile used by the simulations (the master curves are paraboloid; a
+        sphere is corrected by simulation).
     thickness : float
         Specimen thickness H [m] (``inf``: half-space).
     radius : float
@@ -64,8 +79,8 @@ class RigSetup:
         Where the values come from.
     """
 
-    R: float = 0.025
-    M: float = 6.28
+    R: float = field(default_factory=_ref_R)
+    M: float = field(default_factory=_ref_M)
     friction_force: float = 0.0
     shape: str = "paraboloid"
     thickness: float = math.inf
@@ -75,62 +90,68 @@ class RigSetup:
     source: str = "defaults"
 
     def __post_init__(self):
-        object.__setattr__(self, "R", _num("impactor radius R", self.R, "m"))
-        object.__setattr__(self, "M", _num("mass M", self.M, "kg"))
-        f = _num("friction_force", self.friction_force, "N", positive=False)
-        if f < 0:
-            raise LabqcError(f"friction_force must be >= 0 N, got {f!r}")
-        object.__setattr__(self, "friction_force", f)
-        object.__setattr__(self, "thickness", _num("thickness", self.thickness, "m",
-                                                   allow_inf=True))
-        object.__setattr__(self, "radius", _num("specimen radius", self.radius, "m",
-                                                allow_inf=True))
-        nu = _num("Poisson ratio nu", self.nu, "-", positive=False)
-        if not 0.0 <= nu < 0.5:
-            raise LabqcError(f"Poisson ratio nu must lie in [0, 0.5), got {nu!r}")
-        object.__setattr__(self, "nu", nu)
-        if self.base not in ("bonded", "frictionless"):
-            raise LabqcError(f"base must be bonded or frictionless, got {self.base!r}")
-        if self.shape not in ("paraboloid", "sphere"):
-            raise LabqcError(f"shape must be paraboloid or sphere, got {self.shape!r}")
-        if math.isinf(self.thickness) and not math.isinf(self.radius):
-            # a half-space has no lateral face; the radius is meaningless there
-            object.__setattr__(self, "radius", math.inf)
+        imp = Impactor(R=self.R, M=self.M, V=1.0, friction=self.friction_force,
+                       shape=self.shape)
+        spec = Specimen(nu=self.nu, base=self.base).with_changes(
+            thickness=self.thickness, radius=None if _isinf(self.thickness) else self.radius)
+        object.__setattr__(self, "R", imp.R)
+        object.__setattr__(self, "M", imp.M)
+        object.__setattr__(self, "friction_force", imp.friction)
+        for k in ("thickness", "radius", "nu"):
+            object.__setattr__(self, k, getattr(spec, k))
 
     @classmethod
-    def from_calibration(cls, cal, **overrides) -> RigSetup:
-        """From a :class:`labqc.calibration.RigCalibration`; keyword overrides win.
+    def from_rig(cls, rig, **overrides) -> RigSetup:
+        """From a :class:`labqc.rig.Rig` (profile, specimen, friction); keyword overrides win.
 
-        ``None`` overrides are ignored, so CLI options can be passed through directly.
+        ``None`` overrides are ignored, so CLI options can be passed through directly. An
+        infinite ``thickness`` override without a ``radius`` makes a half-space.
         """
-        spec = getattr(cal, "specimen", None)
+        imp = rig.impactor
+        spec = rig.specimen
         values: dict[str, Any] = {
-            "R": cal.R, "M": cal.M, "friction_force": cal.friction_force,
-            "thickness": getattr(spec, "thickness", math.inf),
-            "radius": getattr(spec, "radius", math.inf),
-            "nu": getattr(spec, "nu", 0.0), "base": getattr(spec, "base", "bonded"),
-            "source": str(getattr(cal, "source", "") or "calibration"),
+            "R": imp.R, "M": imp.M, "friction_force": imp.friction, "shape": imp.shape,
+            "thickness": spec.thickness, "radius": spec.radius, "nu": spec.nu,
+            "base": spec.base, "source": str(getattr(rig, "source", "") or "calibration"),
         }
-        values.update({k: v for k, v in overrides.items() if v is not None})
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if "thickness" in given and "radius" not in given and _isinf(given["thickness"]):
+            given["radius"] = math.inf
+        values.update(given)
         return cls(**values)
+
+    #: the earlier name of :meth:`from_rig`
+    from_calibration = from_rig
 
     @property
     def is_halfspace(self) -> bool:
         return math.isinf(self.thickness)
 
     def specimen(self) -> Specimen:
-        """The solver's :class:`~labqc.solvers.Specimen`."""
-        return Specimen(thickness=self.thickness, radius=self.radius, base=self.base)
+        """The solver's :class:`~labqc.rig.Specimen`."""
+        return Specimen(thickness=self.thickness, radius=self.radius, base=self.base,
+                        nu=self.nu)
 
     def impactor(self, V: float, friction_force: float | None = None) -> Impactor:
-        """The solver's :class:`~labqc.solvers.Impactor` at velocity ``V`` [m/s]."""
+        """The solver's :class:`~labqc.rig.Impactor` at velocity ``V`` [m/s]."""
         f = self.friction_force if friction_force is None else friction_force
         return Impactor(R=self.R, M=self.M, V=V, friction=max(float(f), 0.0), shape=self.shape)
+
+    def describe(self) -> str:
+        """The assumed test in words, e.g. "sphere R 25 mm on a 100 mm thick ... block"."""
+        return f"{self.shape} R {1e3 * self.R:g} mm on a {self.specimen().describe()}"
 
     def as_dict(self) -> dict[str, Any]:
         return {"R": self.R, "M": self.M, "friction_force": self.friction_force,
                 "shape": self.shape, "thickness": self.thickness, "radius": self.radius,
                 "nu": self.nu, "base": self.base, "source": self.source}
+
+
+def _isinf(x) -> bool:
+    try:
+        return math.isinf(float(x))
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,3 +248,74 @@ class ImpactData:
         out["friction_decel"] = self.friction_decel
         out["label"] = self.label
         return out
+
+
+def _rel_differs(a, b, rtol: float = 1e-6) -> bool:
+    try:
+        a, b = float(a), float(b)
+    except (TypeError, ValueError):
+        return False
+    if math.isinf(a) or math.isinf(b):
+        return a != b
+    return abs(a - b) > rtol * max(abs(a), abs(b))
+
+
+def _specimen_of(d: dict) -> Specimen | None:
+    try:
+        return Specimen(nu=float(d.get("nu", 0.0) or 0.0),
+                        base=str(d.get("base", "bonded"))).with_changes(
+            thickness=float(d.get("thickness", math.inf)),
+            radius=None if math.isinf(float(d.get("thickness", math.inf)))
+            else float(d.get("radius", math.inf)))
+    except (LabqcError, TypeError, ValueError):
+        return None
+
+
+def condition_warnings(setup: RigSetup, meta: dict | None, what: str = "identification"
+                       ) -> list[str]:
+    """Where the test ``setup`` assumes differs from what a trace records.
+
+    Compares with the trace's ground truth (``/simulation``: a shot of the simulated rig)
+    and with the rig file stored in the trace (``/calibration``); one sentence per
+    difference, e.g. "the trace was simulated on a half-space; identification assumes a
+    100 mm thick 200 mm wide block, bonded base". Empty when they agree or the trace
+    records neither.
+    """
+    meta = meta or {}
+    out: list[str] = []
+    mine = setup.specimen()
+    sim = meta.get("simulation")
+    if isinstance(sim, dict):
+        spec = _specimen_of(sim.get("specimen") or {}) if isinstance(
+            sim.get("specimen"), dict) else None
+        if spec is not None and (_rel_differs(spec.thickness, mine.thickness)
+                                 or _rel_differs(spec.radius, mine.radius)
+                                 or (not spec.is_halfspace and spec.base != mine.base)):
+            out.append(f"the trace was simulated on a {spec.describe()}; {what} assumes a "
+                       f"{mine.describe()} (give the specimen with --rig or --thickness/"
+                       "--radius/--base)")
+        imp = sim.get("impactor") if isinstance(sim.get("impactor"), dict) else {}
+        if imp.get("shape") and imp["shape"] != setup.shape:
+            out.append(f"the trace was simulated with a {imp['shape']} impactor; {what} "
+                       f"assumes a {setup.shape} (--shape {imp['shape']})")
+        for key, unit, name in (("M", "kg", "mass"), ("R", "m", "radius")):
+            if key in imp and _rel_differs(imp[key], getattr(setup, key), 1e-4):
+                out.append(f"the trace was simulated with an impactor {name} {key} = "
+                           f"{float(imp[key]):.6g} {unit}; {what} assumes "
+                           f"{getattr(setup, key):.6g} {unit}")
+    cal = meta.get("calibration")
+    if isinstance(cal, dict) and cal.get("rig_toml") and not isinstance(sim, dict):
+        # a recorded (not simulated) trace: its stored rig file is the best account of it
+        try:
+            from labqc.rig import parse_rig
+
+            stored = parse_rig(cal["rig_toml"], source="stored rig")
+        except LabqcError:
+            stored = None
+        if stored is not None:
+            spec = stored.specimen
+            if (_rel_differs(spec.thickness, mine.thickness)
+                    or _rel_differs(spec.radius, mine.radius)):
+                out.append(f"the rig file stored in the trace describes a {spec.describe()}; "
+                           f"{what} assumes a {mine.describe()}")
+    return out

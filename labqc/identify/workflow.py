@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from labqc.errors import LabqcError
-from labqc.identify.conditions import ImpactData, RigSetup
+from labqc.identify.conditions import ImpactData, RigSetup, condition_warnings
 from labqc.identify.library_id import LibrarySettings, identify_library
 from labqc.identify.models import model_spec
 from labqc.identify.priors import Prior
@@ -136,5 +136,11 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
                        "sha256": meta.get("sha256")})
     prov = dict(result.provenance)
     prov["inputs"] = {"impacts": inputs, "priors": [p.summary() for p in priors]}
-    return replace(result, provenance=prov)
+    prov["setup"] = setup.as_dict()
+    notes = []
+    for imp in imps:
+        for w in condition_warnings(setup, getattr(imp.trace, "meta", None)):
+            if w not in notes:
+                notes.append(w)
+    return replace(result, provenance=prov, warnings=tuple(notes) + tuple(result.warnings))
 

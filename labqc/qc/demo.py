@@ -17,6 +17,7 @@ impacts each at 0.280-0.290 m/s. ``defect=True`` makes specimen S2 a less damped
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from labqc.errors import LabqcError
+from labqc.rig import reference_rig_path
 
 __all__ = ["run_demo", "DemoResult", "DEMO_SPEC_TOML", "DEMO_RIG_TOML", "DEMO_FOAMS",
            "DEMO_LOT_ID"]
@@ -42,82 +44,27 @@ DEFECT = ("S2", {"E_inf": 165e3, "gamma": 0.95, "tau": 0.70})
 #: Impact velocities of the three shots of a specimen [m/s] (launcher scatter).
 DEMO_VELOCITIES = (0.280, 0.285, 0.290)
 
+def _demo_rig_toml() -> str:
+    """The reference rig file's text with the demo's 300 mm x 300 mm blocks (radius 0.15 m)."""
+    text = reference_rig_path().read_text(encoding="utf-8")
+    head = ("# Written by labqc demo: the reference rig file (calibration/rig-reference.toml)\n"
+            "# with the demo's 300 mm x 300 mm x 100 mm Sylomer blocks.\n")
+    body, n = re.subn(r"(?m)^radius_m = [^\n]*(\n(?:[ \t]+#[^\n]*\n)*)",
+                      "radius_m = 0.15             # the demo's 300 mm x 300 mm blocks\n", text)
+    if n != 1:  # pragma: no cover - the shipped file always has one
+        raise LabqcError("the reference rig file has no specimen radius_m line")
+    return head + body
+
+
+def _packaged(name: str) -> str:
+    return (Path(__file__).resolve().parent.parent / "data" / name).read_text(encoding="utf-8")
+
+
 #: The reference rig (``calibration/rig-reference.toml``) with the spec's 300 mm blocks.
-DEMO_RIG_TOML = """\
-# Reference impact rig (thesis, Sect. 4.1): 6.28 kg sled, 25 mm hemispherical impactor,
-# optoNCDT ILD1420-50 laser sensor behind the sled; written by labqc demo (a copy of
-# calibration/rig-reference.toml with the demo's 300 mm x 300 mm x 100 mm Sylomer blocks).
+DEMO_RIG_TOML = _demo_rig_toml()
 
-[rig]
-name = "reference"
-M_kg = 6.28
-R_m = 0.025
-friction_N = 0.42076        # 6.28 kg x 0.067 m/s^2 (thesis, footnote to Sect. 4.1)
-
-[sensor]
-model = "ILD1420-50"
-measuring_range_m = 0.05    # 50 mm
-sign = 1                    # the reading increases as the sled moves toward the specimen
-offset_m = 0.0              # x = sign * scale * reading + offset
-scale = 1.0
-sample_rate_Hz = 1200.0
-surface_position_m = 0.03   # calibrated position of first contact (sensor reading 30 mm)
-
-[specimen]
-thickness_m = 0.1
-radius_m = 0.15
-nu = 0.0
-base = "bonded"
-"""
-
-#: The example product spec (identical to ``calibration/specs/sylomer-sr110d.toml``).
-DEMO_SPEC_TOML = """\
-# Product specification: a Sylomer-like polyurethane foam of the SR-110D class (thesis,
-# Sect. 4.1 and 4.5.1: SRKV with E_inf = 165 kPa, gamma = 0.97, tau = 0.76 s), tested on the
-# reference rig (6.28 kg sled, 25 mm impactor) at about 0.285 m/s.
-# Validated by labqc.qc.load_spec; keys carry their units, band limits are SI
-# (m, s, m/s^2, Pa) except peak_g [g] and energy_return [%].
-# The bands are set around the simulated response of the nominal foam on a 100 mm block
-# (u_max 5.2 mm, restitution 0.433, peak 1.42 g, energy return 18.8 % at 0.285 m/s) with
-# room for the velocity range and a few per cent of material scatter.
-
-[product]
-name = "Sylomer-like SR-110D foam"
-code = "SR110D"
-revision = "1"
-
-[conditions]
-R_m = 0.025             # impactor radius
-M_kg = 6.28             # moving mass (sled + impactor)
-V_min_m_s = 0.26        # every impact's measured velocity must lie in this range
-V_max_m_s = 0.31
-thickness_m = 0.1       # specimens 100 mm thick, 300 mm x 300 mm
-radius_m = 0.15
-nu = 0.0
-base = "bonded"
-rig_tolerance = 0.01    # the rig's R and M must match within 1 %
-
-[sampling]
-specimens = 3
-impacts_per_specimen = 3
-
-[measured]              # bands on the mean of each specimen's impacts
-u_max = { min = 4.6e-3, max = 5.9e-3 }          # maximum penetration u_ve [m]
-restitution = { min = 0.40, max = 0.47 }        # Pi_rest = v_final / V
-peak_g = { min = 1.15, max = 1.70 }             # peak deceleration [g]
-energy_return = { min = 16.0, max = 22.0 }      # 100 Pi_rest^2 [%]
-
-[identification]
-model = "SRKV"
-refine = false          # library identification + re-simulation; true adds the slow refinement
-verify = true
-Y_Pa = 165e3            # indentation modulus from the product's relaxation test (thesis 4.5.1)
-Y_rel_std = 0.02
-
-[identification.bands]  # on each specimen's identified parameters
-gamma = { min = 0.960, max = 0.980 }
-tau = { min = 0.50, max = 1.10 }                # [s]
-"""
+#: The example product spec (the packaged copy of ``calibration/specs/sylomer-sr110d.toml``).
+DEMO_SPEC_TOML = _packaged("spec-sylomer-sr110d.toml")
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ from labqc.qc.result import Check, ImpactRecord, LotResult, SpecimenResult, disp
 from labqc.qc.spc import describe
 from labqc.qc.spec import MEASURED_QUANTITIES, Band, ProductSpec, load_spec
 from labqc.qc.tasks import analyse_file, identify_specimen, run_tasks, warm_up
+from labqc.rig import reference_rig
 
 __all__ = ["evaluate_lot", "check_band", "software_versions"]
 
@@ -161,9 +162,29 @@ def _setup(spec: ProductSpec, impacts: tuple[ImpactRecord, ...]) -> dict[str, An
         if i.valid and i.rig is not None:
             friction, src = float(i.rig["friction_force"]), f"spec + rig {i.rig['source']}"
             break
-    return {"R": c.R, "M": c.M, "friction_force": friction, "shape": "paraboloid",
+    # the impactor profile: the spec's if it states one, else the rig file's
+    profile, psrc = c.profile, "spec"
+    if profile is None:
+        rigs = [i.rig for i in impacts if i.valid and i.rig is not None and i.rig.get("profile")]
+        profile, psrc = (rigs[0]["profile"], "rig file") if rigs else (
+            reference_rig().impactor.shape, "reference rig")
+    return {"R": c.R, "M": c.M, "friction_force": friction, "shape": profile,
             "thickness": c.thickness, "radius": c.radius, "nu": c.nu, "base": c.base,
-            "source": f"{src}; specimen from the spec {spec.source}"}
+            "source": f"{src}; specimen from the spec {spec.source}; profile from the {psrc}"}
+
+
+def _condition_notes(setup: dict[str, Any], impacts) -> list[str]:
+    """Where the identification's assumed test differs from what the traces record."""
+    from labqc.identify.conditions import RigSetup, condition_warnings
+
+    rs = RigSetup(**setup)
+    notes: list[str] = []
+    for r in impacts:
+        if r.valid:
+            for w in condition_warnings(rs, r.meta, what="QC"):
+                if f"{r.file}: {w}" not in notes:
+                    notes.append(f"{r.file}: {w}")
+    return notes
 
 
 def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
@@ -263,6 +284,7 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         ispec = spec.identification
         if ispec is not None:
             setup = _setup(spec, impacts)
+            notes.extend(_condition_notes(setup, impacts))
             aux = {**ispec.priors, **lot.auxiliary}
             do_refine = ispec.refine if refine is None else bool(refine)
             todo = [sid for sid in specimen_ids if any(r.valid for r in by_spec[sid])]

@@ -19,6 +19,8 @@ example)::
     radius_m = 0.15                     # optional; lateral half-size, (0, 10] m or inf
     nu = 0.0                            # optional; Poisson ratio, [0, 0.5)
     base = "bonded"                     # optional; "bonded" | "frictionless"
+    profile = "sphere"                  # optional; impactor profile identification assumes,
+                                        # "sphere" | "paraboloid"; default: the rig file's
     rig_tolerance = 0.01                # optional; relative match of the rig's R and M
 
     [sampling]
@@ -59,6 +61,7 @@ from typing import Any
 
 from labqc._toml import TomlTable
 from labqc.errors import LabqcError
+from labqc.rig import PROFILES
 
 __all__ = [
     "ProductSpec",
@@ -171,6 +174,8 @@ class TestConditions:
     base : {"bonded", "frictionless"}
     rig_tolerance : float
         Largest relative difference between the rig's R, M and the spec's.
+    profile : {"sphere", "paraboloid"} or None
+        Impactor profile identification assumes; None: the rig file's.
     """
 
     __test__ = False  # not a pytest class despite its name
@@ -184,11 +189,13 @@ class TestConditions:
     nu: float = 0.0
     base: str = "bonded"
     rig_tolerance: float = 0.01
+    profile: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"R_m": self.R, "M_kg": self.M, "V_min_m_s": self.V_min, "V_max_m_s": self.V_max,
                 "thickness_m": self.thickness, "radius_m": self.radius, "nu": self.nu,
-                "base": self.base, "rig_tolerance": self.rig_tolerance}
+                "base": self.base, "rig_tolerance": self.rig_tolerance,
+                "profile": self.profile}
 
 
 @dataclass(frozen=True)
@@ -373,7 +380,7 @@ def parse_spec(text: str, source: str = "<spec text>", sha256: str | None = None
 
     c = _Table(data["conditions"], file, "conditions",
                {"R_m", "M_kg", "V_min_m_s", "V_max_m_s", "thickness_m", "radius_m", "nu", "base",
-                "rig_tolerance"})
+                "rig_tolerance", "profile"})
     v_min = c.number("V_min_m_s", 0.0, 10.0, lo_open=True)
     v_max = c.number("V_max_m_s", 0.0, 10.0, lo_open=True)
     if not v_min < v_max:
@@ -388,7 +395,8 @@ def parse_spec(text: str, source: str = "<spec text>", sha256: str | None = None
         V_min=v_min, V_max=v_max, thickness=thickness, radius=radius,
         nu=c.number("nu", 0.0, 0.5, hi_open=True, default=0.0),
         base=c.string("base", choices=("bonded", "frictionless"), default="bonded"),
-        rig_tolerance=c.number("rig_tolerance", 0.0, 0.5, default=0.01))
+        rig_tolerance=c.number("rig_tolerance", 0.0, 0.5, default=0.01),
+        profile=c.string("profile", choices=PROFILES) if c.has("profile") else None)
 
     s = _Table(data["sampling"], file, "sampling",
                {"specimens", "impacts_per_specimen", "min_impacts_per_specimen"})

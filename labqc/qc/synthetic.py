@@ -10,24 +10,31 @@ demo (:mod:`labqc.qc.demo`) uses the real acquisition path instead.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 __all__ = ["write_synthetic_lot", "simulate_features"]
 
 
-def simulate_features(model: str, params: dict[str, float], V: float, *, R: float = 0.025,
-                      M: float = 6.28, friction: float = 0.42076, thickness: float = math.inf,
-                      tol: float = 1e-4) -> dict[str, float]:
+def simulate_features(model: str, params: dict[str, float], V: float, *,
+                      R: float | None = None, M: float | None = None,
+                      friction: float | None = None, thickness: float = math.inf,
+                      shape: str | None = None, tol: float = 1e-4) -> dict[str, float]:
     """Solver values of one impact: u_max, t_u, a_max, v_final, restitution, peak_g,
-    energy_return (SI; energy_return in %, peak_g in g)."""
-    from labqc.materials import material
-    from labqc.signal import STANDARD_GRAVITY
-    from labqc.solvers import Impactor, Specimen, simulate
+    energy_return (SI; energy_return in %, peak_g in g).
 
+    R, M, friction and the impactor profile ``shape`` default to the reference rig's."""
+    from labqc.materials import material
+    from labqc.rig import reference_rig
+    from labqc.signal import STANDARD_GRAVITY
+    from labqc.solvers import Specimen, simulate
+
+    imp = reference_rig().impactor.at(V)
+    imp = replace(imp, **{k: v for k, v in (("R", R), ("M", M), ("friction", friction),
+                                            ("shape", shape)) if v is not None})
     spec = Specimen() if math.isinf(thickness) else Specimen(thickness=thickness)
-    r = simulate(material(model, **params), Impactor(R=R, M=M, V=V, friction=friction), spec,
-                 tol=tol)
+    r = simulate(material(model, **params), imp, spec, tol=tol)
     e = r.v_final / V
     return {"u_max": r.u_max, "t_u": r.t_u, "a_max": r.a_max, "v_final": r.v_final,
             "restitution": e, "peak_g": r.a_max / STANDARD_GRAVITY, "energy_return": 100 * e * e,
@@ -52,9 +59,10 @@ def write_synthetic_lot(folder: str | Path, specimens: dict[str, dict[str, float
         Impact velocities [m/s] of each specimen's impacts.
     rig_toml : str, optional
         Rig calibration text stored in the files (default: the demo's reference rig); its M,
-        R, friction and surface position are used.
+        R, friction, impactor profile and surface position are used.
     thickness : float
-        Specimen thickness [m] of the simulation (``inf``: half-space).
+        Specimen thickness [m] of the simulation (``inf``: half-space). The files' ground
+        truth (``/simulation``) records the simulated impactor and specimen.
     ext : {".h5", ".csv"}
         CSV files carry no calibration (analyse them with ``rig=``).
 
@@ -67,7 +75,7 @@ def write_synthetic_lot(folder: str | Path, specimens: dict[str, dict[str, float
     from labqc.materials import material
     from labqc.qc.demo import DEMO_RIG_TOML
     from labqc.signal.synthetic import ContactHistory, synthetic_trace
-    from labqc.solvers import Impactor, Specimen, simulate
+    from labqc.solvers import Specimen, simulate
 
     text = rig_toml or DEMO_RIG_TOML
     rig = parse_rig(text, source="synthetic rig")
@@ -78,8 +86,7 @@ def write_synthetic_lot(folder: str | Path, specimens: dict[str, dict[str, float
     for k, (sid, params) in enumerate(specimens.items()):
         mat = material(model, **params)
         for j, V in enumerate(velocities):
-            r = simulate(mat, Impactor(R=rig.R, M=rig.M, V=V, friction=rig.friction_force),
-                         spec, tol=tol)
+            r = simulate(mat, rig.impactor.at(V), spec, tol=tol)
             tr, truth = synthetic_trace(ContactHistory.from_result(r), V,
                                         rig.friction_force / rig.M, noise=noise,
                                         surface=rig.sensor.surface_position or 0.03,
@@ -91,7 +98,12 @@ def write_synthetic_lot(folder: str | Path, specimens: dict[str, dict[str, float
                             calibration={"rig_toml": text, "sha256": rig.sha256,
                                          "source": "synthetic rig"},
                             simulation={"foam": model, "foam_params": dict(params), **{
-                                kk: float(vv) for kk, vv in truth.items()}})
+                                kk: float(vv) for kk, vv in truth.items()},
+                                "material": {"model": model, **params},
+                                "impactor": r.impactor.as_dict(),
+                                "specimen": {"thickness": spec.thickness,
+                                             "radius": spec.radius, "base": spec.base,
+                                             "nu": float(params.get("nu", 0.0))}})
             tr = type(tr).from_arrays(tr.t, tr.x, tr.valid, meta=meta)
             path = folder / f"{sid}_{j + 1}{ext}"
             write_trace(tr, path)

@@ -69,6 +69,7 @@ def _truncated_h5(path: str) -> str | None:
 def _rig_summary(cal) -> dict[str, Any]:
     s = cal.sensor
     return {"name": cal.name, "M": cal.M, "R": cal.R, "friction_force": cal.friction_force,
+            "profile": cal.impactor.shape,
             "sensor_model": s.model, "measuring_range": s.measuring_range,
             "sample_rate": s.sample_rate, "surface_position": s.surface_position,
             "sign": s.sign, "scale": s.scale, "offset": s.offset,
@@ -85,7 +86,8 @@ def _meta_summary(meta: dict[str, Any]) -> dict[str, Any]:
     sim = meta.get("simulation")
     if isinstance(sim, dict):
         out["simulation"] = {k: sim[k] for k in ("foam", "foam_params", "V", "u_max", "t_u",
-                                                 "v_final") if k in sim}
+                                                 "v_final", "material", "impactor",
+                                                 "specimen") if k in sim}
     return out
 
 

@@ -1,4 +1,5 @@
-"""Configuration and result types of the impact solvers."""
+"""Result type of the impact solvers; the impactor and specimen are the rig description's
+(:mod:`labqc.rig`), re-exported here."""
 
 from __future__ import annotations
 
@@ -9,98 +10,13 @@ from typing import Any
 import numpy as np
 
 from labqc.errors import LabqcError
+from labqc.rig import BASES, PROFILES, Impactor, Specimen
 from labqc.solvers.hertz import HertzScales
 
 __all__ = ["Impactor", "Specimen", "ImpactResult", "SHAPES", "BASES"]
 
-SHAPES = ("paraboloid", "sphere")
-BASES = ("bonded", "frictionless")
-
-
-def _finite_positive(name: str, value: float, unit: str) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise LabqcError(f"{name} must be a number in {unit}, got {value!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise LabqcError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
-    return value
-
-
-@dataclass(frozen=True)
-class Impactor:
-    """The rigid impactor on its sled.
-
-    Parameters
-    ----------
-    R : float
-        Radius of the hemispherical impactor [m].
-    M : float
-        Moving mass (sled + impactor) [kg].
-    V : float
-        Velocity at contact onset [m/s].
-    friction : float
-        Constant rail-friction force opposing the motion [N] (0 for none).
-    shape : {"paraboloid", "sphere"}
-        Profile: Hertz's paraboloid z = r²/(2R) or the exact sphere (Sneddon).
-    """
-
-    R: float = 0.025
-    M: float = 6.28
-    V: float = 0.285
-    friction: float = 0.0
-    shape: str = "paraboloid"
-
-    def __post_init__(self):
-        object.__setattr__(self, "R", _finite_positive("impactor radius R", self.R, "m"))
-        object.__setattr__(self, "M", _finite_positive("impactor mass M", self.M, "kg"))
-        object.__setattr__(self, "V", _finite_positive("impact velocity V", self.V, "m/s"))
-        f = float(self.friction)
-        if not (math.isfinite(f) and f >= 0):
-            raise LabqcError(f"friction must be a finite force >= 0 N, got {self.friction!r}")
-        object.__setattr__(self, "friction", f)
-        if self.shape not in SHAPES:
-            raise LabqcError(f"shape must be one of {', '.join(SHAPES)}; got {self.shape!r}")
-
-
-@dataclass(frozen=True)
-class Specimen:
-    """The foam specimen.
-
-    Parameters
-    ----------
-    thickness : float
-        Thickness H [m]; ``inf`` for a half-space.
-    radius : float
-        Lateral radius of the (cylindrical) specimen [m]; ``inf`` for unbounded.
-    base : {"bonded", "frictionless"}
-        Condition at the specimen's base (finite thickness only).
-    """
-
-    thickness: float = math.inf
-    radius: float = math.inf
-    base: str = "bonded"
-
-    def __post_init__(self):
-        for name in ("thickness", "radius"):
-            value = getattr(self, name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise LabqcError(f"specimen {name} must be a number in m, got {value!r}") from None
-            if math.isnan(value) or value <= 0:
-                raise LabqcError(f"specimen {name} must be > 0 m (inf allowed), got {value!r}")
-            object.__setattr__(self, name, value)
-        if self.base not in BASES:
-            raise LabqcError(f"base must be one of {', '.join(BASES)}; got {self.base!r}")
-        if math.isinf(self.thickness) and not math.isinf(self.radius):
-            raise LabqcError("a specimen of infinite thickness must also have an infinite "
-                             f"radius (a half-space); got radius {self.radius!r} m")
-
-    @property
-    def is_halfspace(self) -> bool:
-        """True for an infinitely thick, unbounded specimen."""
-        return math.isinf(self.thickness) and math.isinf(self.radius)
+#: Impactor profiles (the rig description's names, kept here for the solvers' callers).
+SHAPES = PROFILES
 
 
 @dataclass(frozen=True, eq=False)
