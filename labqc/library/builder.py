@@ -39,6 +39,7 @@ from labqc.library.grid import GridSpec, TableSpec, default_grid
 from labqc.library.groups import RESPONSES, material_for, modulus_for_u_el
 from labqc.library.interp import subgrid_error
 from labqc.library.store import DIAGNOSTICS, TableData, write_library
+from labqc.materials.registry import model_info
 from labqc.runner import TaskRunner
 from labqc.solvers import Impactor, Specimen, simulate
 
@@ -134,9 +135,15 @@ def _is_no_rebound(exc: Exception) -> bool:
 
 
 def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_theta: float,
-                   tol: float, settings: BuildSettings, layer_solver: Callable | None = None
-                   ) -> tuple[int, list[float], list[float], str]:
+                   tol: float, settings: BuildSettings, layer_solver: Callable | None = None,
+                   fixed=None) -> tuple[int, list[float], list[float], str]:
     """Simulate one grid node.
+
+    ``shape`` is the model's shape value (None without one) or, for a table with axes of
+    fixed parameters, a dict ``{"shape": value, name: value, ...}`` of all of them
+    (:func:`_point_args`); ``fixed`` gives the fixed parameters' values otherwise
+    (e.g. ``{"q": 0.5}``). The material is built by :func:`groups.material_for` from the
+    model's registry declaration.
 
     Returns
     -------
@@ -151,6 +158,9 @@ def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_t
     """
     t0 = time.perf_counter()
     nan6 = [math.nan] * len(RESPONSES)
+    if isinstance(shape, dict):  # a node of a table with fixed-parameter axes
+        fixed = {**(fixed or {}), **{k: v for k, v in shape.items() if k != "shape"}}
+        shape = shape.get("shape")
     layered = kind != "halfspace" and chi != 0.0
     solver = None
     if layered:  # resolved outside the try: a missing solver must stop the build
@@ -159,7 +169,7 @@ def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_t
         if not layered:
             s = settings
             mat = material_for(model, shape, Pi_tau_theta, R=s.R, M=s.M, V=s.V, E_ref=s.E_ref,
-                               nu=nu)
+                               nu=nu, fixed=fixed)
             res = simulate(mat, Impactor(R=s.R, M=s.M, V=s.V), Specimen(), tol=tol,
                            method=s.method)
         else:
@@ -167,7 +177,7 @@ def evaluate_point(model: str, kind: str, shape, chi: float, nu: float, Pi_tau_t
             u_el = (chi * s.layer_H) ** 2 / s.layer_R
             E = modulus_for_u_el(u_el, s.layer_R, s.M, s.V) * (1.0 - nu * nu)
             mat = material_for(model, shape, Pi_tau_theta, R=s.layer_R, M=s.M, V=s.V,
-                               E_ref=E, nu=nu)
+                               E_ref=E, nu=nu, fixed=fixed)
             res = solver(mat, Impactor(R=s.layer_R, M=s.M, V=s.V),
                          Specimen(thickness=s.layer_H, base=kind.split("-", 1)[1]), tol=tol)
     except (ValueError, ArithmeticError) as exc:  # LabqcError/SimulationError included;
@@ -196,10 +206,13 @@ def _default_layer_solver():
 
 
 def _point_args(spec: TableSpec, flat: int):
-    """(shape, chi, nu, Pi_tau_theta) of a node of a table."""
+    """(shape, chi, nu, Pi_tau_theta) of a node of a table; shape is a dict with the fixed
+    parameters' values too for a table with their axes (see :func:`evaluate_point`)."""
     idx = np.unravel_index(flat, spec.shape)
     vals = {a.name: a.values[i] for a, i in zip(spec.axes, idx, strict=True)}
-    return vals.get("shape"), vals.get("chi", 0.0), vals.get("nu", 0.0), vals["Pi_tau_theta"]
+    fixed = {f: vals[f] for f in model_info(spec.model).fixed}
+    shape = {"shape": vals.get("shape"), **fixed} if fixed else vals.get("shape")
+    return shape, vals.get("chi", 0.0), vals.get("nu", 0.0), vals["Pi_tau_theta"]
 
 
 def _batches(spec: TableSpec, batch_size: int) -> list[range]:

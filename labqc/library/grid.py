@@ -7,6 +7,11 @@ last axis is always ``Pi_tau_theta``:
 * ``layer-bonded`` / ``layer-frictionless``: axes (shape, chi, nu, Pi_tau_theta), with
   chi = sqrt(R*u_el)/H (chi = 0 is the half-space) and the Poisson ratio nu.
 
+A model with *fixed* parameters (given, not identified: the fractional order q of FZ) has one
+more axis per fixed parameter after ``shape``, named after the parameter. Which models have
+tables, their shape and fixed-parameter nodes and coordinates are the declarations of the
+model registry (``ModelInfo.library``, ``fixed_nodes``, :mod:`labqc.materials.registry`).
+
 Each axis has a *coordinate* in which it is interpolated: ``log10`` (Pi_tau_theta, LOG lam),
 ``log1m`` = -ln(1 - s) (SLS alpha, SRKV gamma: the responses behave like powers of 1 - s)
 or ``linear`` (PL beta, chi, nu).
@@ -22,7 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labqc.errors import LabqcError
-from labqc.library.groups import MODELS, SHAPE_KEYS, check_model
+from labqc.library.groups import check_model
+from labqc.materials.registry import ShapeNodes, master_curve_models, model_info
 
 __all__ = [
     "Axis",
@@ -43,8 +49,19 @@ __all__ = [
 KINDS = ("halfspace", "layer-bonded", "layer-frictionless")
 COORDINATES = ("log10", "log1m", "linear")
 
-#: Interpolation coordinate of each model's shape parameter.
-SHAPE_COORDINATE = {"SLS": "log1m", "PL": "linear", "SRKV": "log1m", "LOG": "log10"}
+
+
+def _shape_coordinates() -> dict[str, str]:
+    return {k: model_info(k).shape_coordinate for k in master_curve_models()
+            if model_info(k).shape is not None}
+
+
+def __getattr__(name: str):
+    # SHAPE_COORDINATE: interpolation coordinate of each model's shape parameter, from the
+    # registry at each access (so that models registered later are included)
+    if name == "SHAPE_COORDINATE":
+        return _shape_coordinates()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _AXIS_COORD = {"Pi_tau_theta": "log10", "chi": "linear", "nu": "linear"}
 
@@ -136,10 +153,11 @@ class TableSpec:
 
     @staticmethod
     def expected_axes(model: str, kind: str) -> tuple[str, ...]:
-        shape = () if SHAPE_KEYS[model] is None else ("shape",)
+        info = model_info(model)
+        shape = () if info.shape is None else ("shape",)
         if kind == "halfspace":
-            return (*shape, "Pi_tau_theta")
-        return (*shape, "chi", "nu", "Pi_tau_theta")
+            return (*shape, *info.fixed, "Pi_tau_theta")
+        return (*shape, *info.fixed, "chi", "nu", "Pi_tau_theta")
 
     @property
     def table_id(self) -> str:
@@ -238,68 +256,91 @@ def _sig(values, digits: int = 12) -> list[float]:
     return [float(f"{v:.{digits}g}") for v in np.asarray(values, float)]
 
 
-def _shape_axis(model: str, values) -> Axis:
-    return Axis("shape", tuple(float(v) for v in values), SHAPE_COORDINATE[model])
-
-
-def _log1m_nodes(s_lo: float, s_hi: float, n: int) -> np.ndarray:
+def _log1m_nodes(s_lo: float, s_hi: float, n: int, digits: int = 10) -> np.ndarray:
+    """``n`` nodes uniform in -ln(1 - s) from s_lo to s_hi, rounded to ``digits``."""
     c = np.linspace(-math.log1p(-s_lo), -math.log1p(-s_hi), n)
-    return np.array(_sig(-np.expm1(-c), 10))
+    return np.array(_sig(-np.expm1(-c), digits))
 
 
-# The MX no-rebound limit lies near Pi_tau_theta = 0.22 (thesis §4.3.2: "not ejected"); a finer
-# spacing there keeps the band where the lookup cannot interpolate narrow.
-_MX_EXTRA = tuple(10.0 ** np.arange(-0.70, -0.45, 1.0 / 96.0))
+def _node_values(nodes: ShapeNodes, coordinate: str) -> tuple[float, ...]:
+    """Node values of a declaration: ``n`` nodes uniform in ``coordinate`` from ``lo`` to
+    ``hi`` rounded to ``digits`` significant digits, then the ``extra`` nodes; or the
+    explicit ``values``."""
+    if nodes.values:
+        return tuple(float(v) for v in nodes.values)
+    if coordinate == "log1m":
+        vals = list(_log1m_nodes(nodes.lo, nodes.hi, nodes.n, nodes.digits))
+    elif coordinate == "log10":
+        vals = _sig(10.0 ** np.linspace(math.log10(nodes.lo), math.log10(nodes.hi), nodes.n),
+                    nodes.digits)
+    elif coordinate == "linear":
+        vals = _sig(np.linspace(nodes.lo, nodes.hi, nodes.n), nodes.digits)
+    else:
+        raise LabqcError(f"unknown axis coordinate {coordinate!r}; allowed: "
+                         f"{', '.join(COORDINATES)}")
+    return tuple(vals) + tuple(float(v) for v in nodes.extra)
+
+
+def _table(model: str, kind: str, lib_kind: str, rest: tuple[Axis, ...], per_decade: int,
+           pi_range: tuple[float, float], tol: float) -> TableSpec:
+    """The table of ``model`` for grid kind ``lib_kind`` (a ``ModelInfo.library`` key):
+    shape and fixed-parameter axes from the registry, then ``rest`` (chi, nu), then
+    Pi_tau_theta at ``per_decade`` over ``pi_range`` (log10; the model's own if declared)."""
+    info = model_info(model)
+    nodes = info.library[lib_kind]
+    axes = []
+    if info.shape is not None:
+        coord = nodes.coordinate or info.shape_coordinate
+        axes.append(Axis("shape", _node_values(nodes, coord), coord))
+    for f in info.fixed:
+        fn = info.fixed_axis_nodes(f, lib_kind)
+        coord = fn.coordinate or "linear"
+        axes.append(Axis(f, _node_values(fn, coord), coord))
+    lo, hi = nodes.pi_range or pi_range
+    x = pi_axis(per_decade, lo, hi, extra=nodes.pi_extra)
+    return TableSpec(model, kind, (*axes, *rest, x), tol)
+
+
+_NUMBER_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+
+
+def _all_models(n: int) -> str:
+    return f"all {_NUMBER_WORDS[n] if n < len(_NUMBER_WORDS) else n} models"
 
 
 def default_grid() -> GridSpec:
     """The grid of the bundled library (``master_curves_v1.h5``).
 
-    Half-space: all five models, Pi_tau_theta in [1e-3, 1e3] at 24 nodes per decade (MX with
-    96 per decade near its no-rebound limit), SLS alpha in [0.01, 0.99] (33 nodes, uniform in
-    -ln(1-alpha)), PL beta in [0.1, 1] (38 nodes), SRKV gamma in [0, 0.99] (25 nodes,
-    uniform in -ln(1-gamma)), LOG lam in [0.1, 100] (37 nodes, 12 per decade); tol = 1e-5.
-    Finite specimens (all models; bonded and frictionless base): chi in [0, 1] (9 nodes), nu
-    in {0, 0.2, 0.3, 0.4, 0.45}, Pi_tau_theta at 12 per decade, 8-13 shape nodes, tol = 1e-3
-    (the FE solver's spatial accuracy is ~0.1-0.2 %).
+    Every registered model with master curves (``ModelInfo.library``), its shape (and fixed
+    parameter) nodes as the registry declares them. Half-space: Pi_tau_theta in [1e-3, 1e3]
+    at 24 nodes per decade (MX with 96 per decade near its no-rebound limit), SLS alpha in
+    [0.01, 0.99] (33 nodes, uniform in -ln(1-alpha)), PL beta in [0.1, 1] (38 nodes), SRKV
+    gamma in [0, 0.99] (25 nodes, uniform in -ln(1-gamma)), LOG lam in [0.1, 100] (37 nodes,
+    12 per decade); tol = 1e-5. Finite specimens (all models; bonded and frictionless base):
+    chi in [0, 1] (9 nodes), nu in {0, 0.2, 0.3, 0.4, 0.45}, Pi_tau_theta at 12 per decade,
+    8-13 shape nodes, tol = 1e-3 (the FE solver's spatial accuracy is ~0.1-0.2 %).
     """
-    x = pi_axis(24)
-    shapes = {
-        "SLS": _log1m_nodes(0.01, 0.99, 33),
-        "PL": np.concatenate([_sig(np.linspace(0.1, 0.975, 36)), [0.99, 1.0]]),
-        "SRKV": _log1m_nodes(0.0, 0.99, 25),
-        "LOG": np.array(_sig(10.0 ** np.linspace(-1, 2, 37), 10)),
-    }
-    tol = 1e-5
-    tables = [TableSpec("MX", "halfspace", (pi_axis(24, extra=_MX_EXTRA),), tol)]
-    for m in ("SLS", "PL", "SRKV", "LOG"):
-        tables.append(TableSpec(m, "halfspace", (_shape_axis(m, shapes[m]), x), tol))
+    models = [m for m in master_curve_models()]
+    tables = [_table(m, "halfspace", "halfspace", (), 24, (-3.0, 3.0), 1e-5)
+              for m in models if "halfspace" in model_info(m).library]
     chi = Axis("chi", (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.65, 0.8, 1.0), "linear")
     nu = Axis("nu", (0.0, 0.2, 0.3, 0.4, 0.45), "linear")
-    xl = pi_axis(12)
-    layer_shapes = {
-        "SLS": (0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99),
-        "PL": (0.1, 0.2, 0.35, 0.5, 0.65, 0.8, 0.9, 0.95, 1.0),
-        "SRKV": (0.0, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.97, 0.99),
-        "LOG": tuple(_sig(10.0 ** np.linspace(-1, 2, 13), 10)),
-    }
-    for m in MODELS:
+    for m in models:
+        if "layer" not in model_info(m).library:
+            continue
         for kind in ("layer-bonded", "layer-frictionless"):
-            axes = (chi, nu, xl) if m == "MX" else (_shape_axis(m, layer_shapes[m]), chi, nu, xl)
-            tables.append(TableSpec(m, kind, axes, 1e-3))
+            tables.append(_table(m, kind, "layer", (chi, nu), 12, (-3.0, 3.0), 1e-3))
     return GridSpec("default", tuple(tables),
-                    "bundled master curves: half-space and finite specimens, all five models")
+                    f"bundled master curves: half-space and finite specimens, "
+                    f"{_all_models(len(models))}")
 
 
 def quick_grid() -> GridSpec:
-    """A small grid for tests and smoke runs (seconds to build): coarse half-space tables."""
-    x = pi_axis(2, -2.0, 2.0)
-    tol = 1e-3
-    return GridSpec("quick", (
-        TableSpec("MX", "halfspace", (pi_axis(2, -1.0, 2.0),), tol),
-        TableSpec("SLS", "halfspace", (_shape_axis("SLS", (0.3, 0.6, 0.9)), x), tol),
-        TableSpec("SRKV", "halfspace", (_shape_axis("SRKV", (0.5, 0.8, 0.95)), x), tol),
-        TableSpec("LOG", "halfspace", (_shape_axis("LOG", (1.0, 10.0, 100.0)), x), tol),
+    """A small grid for tests and smoke runs (seconds to build): coarse half-space tables of
+    the models that declare ``quick`` library nodes."""
+    return GridSpec("quick", tuple(
+        _table(m, "halfspace", "quick", (), 2, (-2.0, 2.0), 1e-3)
+        for m in master_curve_models() if "quick" in model_info(m).library
     ), "quick smoke-test grid")
 
 
@@ -314,5 +355,3 @@ def grid_by_name(name: str) -> GridSpec:
         return quick_grid()
     raise LabqcError(f"unknown grid {name!r}; allowed: {', '.join(GRID_NAMES)}")
 
-
-assert set(SHAPE_COORDINATE) | {"MX"} == set(MODELS)

@@ -7,7 +7,7 @@ Every master curve, identification and design routine imports its definitions fr
   computed by :func:`labqc.solvers.hertz.hertz_scales` with the indentation modulus
   ``Y = E_ref/(1 - nu**2)``, where ``E_ref`` is the model's reference modulus
   (``material.E_ref``): the *initial* modulus E0 for MX (E), SLS, PL and LOG, the *final*
-  modulus E_inf for SRKV (:data:`SCALING_MODULUS`);
+  modulus E_inf for SRKV (``ModelInfo.modulus`` of :mod:`labqc.materials.registry`);
 * responses ``Pi_u = u_max/u_el``, ``Pi_rest = v_final/V``, ``Pi_a = a_max/a_el`` and the
   times ``t_u/theta``, ``t_a/theta``, ``t_contact/theta`` (:data:`RESPONSES`);
 * time groups ``Pi_tau_theta = tau/theta``, ``Pi_tau_tu = tau/t_u``, ``Pi_tau_ta = tau/t_a``,
@@ -24,7 +24,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import labqc.materials  # noqa: F401  (registers every built-in model)
 from labqc.errors import LabqcError
+from labqc.materials.registry import master_curve_models, model_info
 from labqc.solvers.hertz import HertzScales, hertz_scales
 
 __all__ = [
@@ -49,31 +51,34 @@ __all__ = [
     "material_for",
     "check_model",
     "shape_of",
+    "fixed_of",
 ]
 
-#: The five rheological models of the master curves (PHYSICS.md §2).
-MODELS = ("MX", "SLS", "PL", "SRKV", "LOG")
-
-#: Constructor keyword of each model's dimensionless shape parameter (None: MX has none).
-SHAPE_KEYS: dict[str, str | None] = {
-    "MX": None, "SLS": "alpha", "PL": "beta", "SRKV": "gamma", "LOG": "lam"}
-
-#: Constructor keyword of the modulus each model's Hertz scales use (``material.E_ref``).
-MODULUS_KEYS: dict[str, str] = {"MX": "E", "SLS": "E0", "PL": "E0", "SRKV": "E_inf", "LOG": "E0"}
-
-#: Which modulus the scaling uses, in words (the SRKV is scaled with its *final* stiffness,
-#: so its Pi_u < 1 and Pi_a > 1; the others with the instantaneous one).
-SCALING_MODULUS: dict[str, str] = {
-    "MX": "E (instantaneous modulus)",
-    "SLS": "E0 (instantaneous modulus; E_inf = (1-alpha) E0)",
-    "PL": "E0 (instantaneous modulus)",
-    "SRKV": "E_inf (final/equilibrium modulus; J(0+) = (1-gamma)/E_inf)",
-    "LOG": "E0 (instantaneous modulus)",
+# The per-model facts (which models have master curves, their shape and modulus keywords,
+# ranges) are those of the model registry (labqc.materials.registry). MODELS, SHAPE_KEYS,
+# MODULUS_KEYS, SCALING_MODULUS and SHAPE_RANGES are computed at each access (module
+# __getattr__), so models registered later are included; code inside labqc calls the
+# registry (or the functions below) instead of importing the snapshots.
+_DERIVED = {
+    #: The models of the master curves, in registration order (PHYSICS.md §2).
+    "MODELS": lambda: master_curve_models(),
+    #: Constructor keyword of each model's dimensionless shape parameter (None: MX has none).
+    "SHAPE_KEYS": lambda: {k: model_info(k).shape for k in master_curve_models()},
+    #: Constructor keyword of the modulus each model's Hertz scales use (``material.E_ref``).
+    "MODULUS_KEYS": lambda: {k: model_info(k).modulus for k in master_curve_models()},
+    #: Which modulus the scaling uses, in words (the SRKV is scaled with its *final*
+    #: stiffness, so its Pi_u < 1 and Pi_a > 1; the others with the instantaneous one).
+    "SCALING_MODULUS": lambda: {k: model_info(k).modulus_doc for k in master_curve_models()},
+    #: Admissible range of each shape parameter (as the material constructors check it).
+    "SHAPE_RANGES": lambda: {k: model_info(k).shape_range for k in master_curve_models()},
 }
 
-#: Admissible range of each shape parameter (as the material constructors check it).
-SHAPE_RANGES: dict[str, tuple[float, float] | None] = {
-    "MX": None, "SLS": (0.0, 1.0), "PL": (0.0, 1.0), "SRKV": (0.0, 1.0), "LOG": (0.0, math.inf)}
+
+def __getattr__(name: str):
+    if name in _DERIVED:
+        return _DERIVED[name]()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Responses stored per library point, in this order.
 RESPONSES = ("Pi_u", "Pi_rest", "Pi_a", "t_u_theta", "t_a_theta", "t_contact_theta")
@@ -245,36 +250,47 @@ def modulus_for_u_el(u_el: float, R: float, M: float, V: float) -> float:
 
 
 def check_model(model: str) -> str:
-    """Normalise a model name (case-insensitive) or raise naming the allowed ones."""
+    """Normalise a model name (case-insensitive) or raise naming the allowed ones (the
+    registered models with master curves)."""
     key = str(model).strip().upper()
-    if key not in MODELS:
+    models = master_curve_models()
+    if key not in models:
         raise LabqcError(f"unknown model {model!r} for the master curves; allowed: "
-                         f"{', '.join(MODELS)}")
+                         f"{', '.join(models)}")
     return key
 
 
 def shape_of(material) -> float | None:
-    """The material's shape parameter (alpha, beta, gamma, lam), None for MX."""
-    key = SHAPE_KEYS.get(material.name)
+    """The material's shape parameter (its model's ``shape``: alpha, beta, gamma, lam ...),
+    None for a model without one (MX)."""
+    key = model_info(material.name).shape
     return None if key is None else float(material.params[key])
 
 
+def fixed_of(material) -> dict[str, float]:
+    """The material's fixed parameters (its model's ``fixed``, e.g. q of FZ; {} for most)."""
+    return {f: float(material.params[f]) for f in model_info(material.name).fixed}
+
+
 def material_for(model: str, shape: float | None, Pi_tau_theta: float, *, R: float, M: float,
-                 V: float, E_ref: float, nu: float = 0.0):
+                 V: float, E_ref: float, nu: float = 0.0, fixed=None):
     """The material with reference modulus ``E_ref`` [Pa] whose tau = Pi_tau_theta * theta.
 
     theta is the Hertz half contact time of the impactor (R [m], M [kg], V [m/s]) on that
-    material; ``shape`` is alpha/beta/gamma/lam (ignored for MX).
+    material; ``shape`` is the model's shape parameter (alpha/beta/gamma/lam; ignored for MX);
+    ``fixed`` the values of its fixed parameters (e.g. ``{"q": 0.5}``), if it has any.
     """
     from labqc.materials import material
 
     model = check_model(model)
+    info = model_info(model)
     sc = elastic_scales(R, M, V, E_ref=E_ref, nu=nu)
     tau = _positive("Pi_tau_theta", Pi_tau_theta, "-") * sc.theta
-    params: dict[str, float] = {MODULUS_KEYS[model]: E_ref, "tau": tau, "nu": nu}
-    key = SHAPE_KEYS[model]
+    params: dict[str, float] = {info.modulus: E_ref, "tau": tau, "nu": nu}
+    key = info.shape
     if key is not None:
         if shape is None:
             raise LabqcError(f"model {model} needs its shape parameter {key}")
         params[key] = float(shape)
+    params.update(info.check_fixed(fixed))
     return material(model, **params)

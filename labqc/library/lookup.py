@@ -28,9 +28,10 @@ import numpy as np
 from labqc.errors import LabqcError
 from labqc.library.builder import bundled_path
 from labqc.library.grid import to_coord
-from labqc.library.groups import MODELS, RESPONSES, SHAPE_KEYS, check_model
+from labqc.library.groups import RESPONSES, check_model
 from labqc.library.interp import TableInterpolator
 from labqc.library.store import LibraryFile, TableData, read_library
+from labqc.materials.registry import master_curve_models, model_info
 
 __all__ = ["MasterCurveLibrary", "load_library", "DERIVED", "STATUS"]
 
@@ -69,7 +70,8 @@ class MasterCurveLibrary:
 
     @property
     def models(self) -> tuple[str, ...]:
-        return tuple(m for m in MODELS if any(t.spec.model == m for t in self.file.tables.values()))
+        return tuple(m for m in master_curve_models()
+                     if any(t.spec.model == m for t in self.file.tables.values()))
 
     def has_table(self, model: str, kind: str = "halfspace") -> bool:
         return f"{kind}/{check_model(model)}" in self.file.tables
@@ -113,7 +115,7 @@ class MasterCurveLibrary:
                           "max": float(e.max()) if e.size else None}
             tables.append({
                 "id": tid, "model": spec.model, "kind": spec.kind, "base": spec.base,
-                "shape_key": SHAPE_KEYS[spec.model],
+                "shape_key": model_info(spec.model).shape,
                 "axes": {ax.name: {"min": ax.values[0], "max": ax.values[-1],
                                    "nodes": len(ax.values), "coordinate": ax.coordinate}
                          for ax in spec.axes},
@@ -147,17 +149,28 @@ class MasterCurveLibrary:
             self._col_lower[tid] = lower.reshape(t.spec.shape[:-1])
         return self._col_lower[tid]
 
-    def _queries(self, t: TableData, model, shape, Pi_tau_theta, chi, nu):
+    def _queries(self, t: TableData, model, shape, Pi_tau_theta, chi, nu, fixed=None):
         """Broadcast, validate and convert the query arguments of table ``t``."""
         spec = t.spec
         if Pi_tau_theta is None:
             raise LabqcError("Pi_tau_theta is required")
         args = {"Pi_tau_theta": Pi_tau_theta}
-        key = SHAPE_KEYS[model]
+        info = model_info(model)
+        key = info.shape
         if key is not None:
             if shape is None:
                 raise LabqcError(f"model {model} needs shape= (its parameter {key})")
             args["shape"] = shape
+        fixed = dict(fixed or {})
+        unknown = sorted(set(fixed) - set(info.fixed))
+        if unknown:
+            raise LabqcError(f"model {model} has no fixed parameter {', '.join(unknown)}; "
+                             f"fixed parameters: {', '.join(info.fixed) or 'none'}")
+        for f in info.fixed:
+            if f not in fixed:
+                raise LabqcError(f"model {model} needs fixed={{{f!r}: ...}} (its fixed "
+                                 f"parameter {f} {info.param(f).range_text()})")
+            args[f] = fixed[f]
         if spec.kind != "halfspace":
             args["chi"] = chi
             args["nu"] = nu
@@ -193,15 +206,16 @@ class MasterCurveLibrary:
         return out_shape, vals, coords
 
     def lookup(self, model: str, shape=None, Pi_tau_theta=None, chi=0.0, nu=0.0,
-               base: str = "bonded") -> dict[str, Any]:
+               base: str = "bonded", fixed=None) -> dict[str, Any]:
         """Responses at (shape, Pi_tau_theta[, chi, nu]) by interpolation (vectorised).
 
         Parameters
         ----------
         model : str
-            MX, SLS, PL, SRKV or LOG.
+            A model with master curves (MX, SLS, PL, SRKV, LOG, ...: the registry's).
         shape : float or array, optional
-            alpha (SLS), beta (PL), gamma (SRKV), lam (LOG); ignored for MX.
+            The model's shape parameter: alpha (SLS), beta (PL), gamma (SRKV), lam (LOG);
+            ignored for MX.
         Pi_tau_theta : float or array
             tau/theta.
         chi : float or array
@@ -210,6 +224,9 @@ class MasterCurveLibrary:
             Poisson ratio (matters for chi > 0 only).
         base : {"bonded", "frictionless"}
             Base condition of a finite specimen.
+        fixed : dict, optional
+            Values (floats or arrays) of the model's fixed parameters, which are extra table
+            axes (e.g. ``{"q": 0.5}`` for FZ); required exactly for models that have them.
 
         Returns
         -------
@@ -230,7 +247,7 @@ class MasterCurveLibrary:
         """
         model = check_model(model)
         t = self.table(model, chi, base)
-        out_shape, vals, coords = self._queries(t, model, shape, Pi_tau_theta, chi, nu)
+        out_shape, vals, coords = self._queries(t, model, shape, Pi_tau_theta, chi, nu, fixed)
         spec = t.spec
         smooth = [ax.name for ax in spec.axes[:-1]]
         ti = self._interpolator(t)
@@ -293,7 +310,7 @@ class MasterCurveLibrary:
 
     # -- inverse look-ups -------------------------------------------------------------------
     def inverse(self, model: str, response: str, value: float, shape=None, chi=0.0, nu=0.0,
-                base: str = "bonded", subdivisions: int = 8) -> np.ndarray:
+                base: str = "bonded", subdivisions: int = 8, fixed=None) -> np.ndarray:
         """Every Pi_tau_theta in the table's range where ``response`` equals ``value``.
 
         The interpolated curve at fixed (shape, chi, nu) is sampled ``subdivisions`` times
@@ -321,7 +338,7 @@ class MasterCurveLibrary:
 
         def f(xlog):
             r = self.lookup(model, shape=shape, Pi_tau_theta=10.0 ** np.asarray(xlog), chi=chi,
-                            nu=nu, base=base)
+                            nu=nu, base=base, fixed=fixed)
             return np.asarray(r[response], dtype=float) - value
 
         g = f(xs)
@@ -340,7 +357,8 @@ class MasterCurveLibrary:
         return 10.0 ** np.unique(np.round(np.array(roots, dtype=float), 12))
 
     def solve(self, model: str, targets: dict[str, float], chi=0.0, nu=0.0,
-              base: str = "bonded", subdivisions: int = 4) -> list[dict[str, float]]:
+              base: str = "bonded", subdivisions: int = 4, fixed=None
+              ) -> list[dict[str, float]]:
         """Every (shape, Pi_tau_theta) where two responses take the given values.
 
         E.g. ``solve("SRKV", {"Pi_u": 0.39, "Pi_rest": 0.45})`` (thesis Fig. 4.16a). The two
@@ -352,7 +370,7 @@ class MasterCurveLibrary:
         from scipy.optimize import root
 
         model = check_model(model)
-        if SHAPE_KEYS[model] is None:
+        if model_info(model).shape is None:
             raise LabqcError(f"{model} has no shape parameter: use inverse() with one response")
         if len(targets) != 2:
             raise LabqcError("solve needs exactly two target responses, e.g. "
@@ -378,7 +396,7 @@ class MasterCurveLibrary:
             from labqc.library.grid import from_coord
 
             r = self.lookup(model, shape=from_coord(cc, sa.coordinate),
-                            Pi_tau_theta=10.0 ** xx, chi=chi, nu=nu, base=base)
+                            Pi_tau_theta=10.0 ** xx, chi=chi, nu=nu, base=base, fixed=fixed)
             s1 = max(abs(v1), 1e-3)
             s2 = max(abs(v2), 1e-3)
             return (np.asarray(r[r1]) - v1) / s1, (np.asarray(r[r2]) - v2) / s2
@@ -417,7 +435,8 @@ class MasterCurveLibrary:
         out = []
         for c, x in sorted(found):
             s = float(from_coord(c, sa.coordinate))
-            r = self.lookup(model, shape=s, Pi_tau_theta=10.0**x, chi=chi, nu=nu, base=base)
+            r = self.lookup(model, shape=s, Pi_tau_theta=10.0**x, chi=chi, nu=nu, base=base,
+                            fixed=fixed)
             out.append({"shape": s, "Pi_tau_theta": float(10.0**x),
                         **{n: float(r[n]) for n in names}})
         return out

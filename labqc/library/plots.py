@@ -4,9 +4,13 @@
   (thesis Figs. 4.6-4.10 b, d, f; SLS with its (1-alpha)^-+0.4 limits);
 * ``au-plane``: Pi_a against Pi_u for all models (Fig. 4.11c), with the elastic line
   Pi_a = 1/Pi_u (u_el * a_el = 1.25 V² for any modulus);
-* ``srkv-chart``: Pi_rest against Pi_u for a family of gamma with iso-Pi_tau_theta lines
-  (Fig. 4.16a, the SRKV identification chart);
-* ``log-chart``: Pi_rest against Pi_theta_tu for a family of lam (Fig. 4.18a).
+* ``<model>-chart`` (``srkv-chart``, ``log-chart``, ... one per model with a shape
+  parameter): the model's identification chart. For a solid, Pi_rest against Pi_u for a
+  family of shape values with iso-Pi_tau_theta lines (Fig. 4.16a, the SRKV chart); for a
+  fluid, Pi_rest against Pi_theta_tu = theta/t_u (Fig. 4.18a, the LOG chart).
+
+Shape families, symbols and colours are the model registry's declarations
+(``ModelInfo.plot_shapes``, ``Param.symbol``, ``ModelInfo.color``).
 
 matplotlib is imported only here, through its object-oriented API (no global state).
 """
@@ -18,22 +22,45 @@ from pathlib import Path
 import numpy as np
 
 from labqc.errors import LabqcError
-from labqc.library.groups import SHAPE_KEYS, check_model
+from labqc.library.groups import check_model
+from labqc.materials.registry import master_curve_models, model_info
 
-__all__ = ["PLOT_KINDS", "make_plot", "plot_family", "plot_au_plane", "plot_srkv_chart",
-           "plot_log_chart", "FAMILY_SHAPES"]
+__all__ = ["PLOT_KINDS", "make_plot", "plot_family", "plot_au_plane", "plot_chart",
+           "plot_srkv_chart", "plot_log_chart", "FAMILY_SHAPES", "plot_kinds"]
 
-PLOT_KINDS = ("family", "au-plane", "srkv-chart", "log-chart")
+_CHART = "-chart"
 
-#: Shape parameters drawn by default (thesis-like families).
-FAMILY_SHAPES = {
-    "SLS": (0.1, 0.3, 0.5, 0.7, 0.9, 0.99),
-    "PL": (0.1, 0.3, 0.5, 0.7, 0.9, 1.0),
-    "SRKV": (0.3, 0.5, 0.7, 0.9, 0.97, 0.99),
-    "LOG": (1.0, 4.0, 7.0, 10.0, 25.0, 100.0),
-    "MX": (None,),
-}
-_SYMBOL = {"SLS": "α", "PL": "β", "SRKV": "γ", "LOG": "λ"}
+
+def _chart_models() -> tuple[str, ...]:
+    return tuple(m for m in master_curve_models() if model_info(m).shape is not None)
+
+
+def plot_kinds() -> tuple[str, ...]:
+    """The figure kinds: family, au-plane and one ``<model>-chart`` per shape model."""
+    return ("family", "au-plane", *(m.lower() + _CHART for m in _chart_models()))
+
+
+def _family_shapes() -> dict:
+    return {m: (model_info(m).plot_shapes or (None,)) if model_info(m).shape else (None,)
+            for m in master_curve_models()}
+
+
+def __getattr__(name: str):
+    # PLOT_KINDS and FAMILY_SHAPES (shape values drawn by default, thesis-like families)
+    # follow the model registry (computed at each access)
+    if name == "PLOT_KINDS":
+        return plot_kinds()
+    if name == "FAMILY_SHAPES":
+        return _family_shapes()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _chart_model(kind: str) -> str:
+    """The model of chart kind ``<model>-chart``."""
+    for m in _chart_models():
+        if kind == m.lower() + _CHART:
+            return m
+    raise LabqcError(f"unknown plot {kind!r}; allowed: {', '.join(plot_kinds())}")
 
 
 def _figure(ncols: int = 1, width: float = 5.0, height: float = 4.0):
@@ -61,18 +88,54 @@ def _curve(lib, model, shape, chi, nu, base, n=400):
 
 
 def _shapes(lib, model, shapes, chi, base):
-    if SHAPE_KEYS[model] is None:
+    info = model_info(model)
+    if info.shape is None:
         return [None]
     lo, hi = lib.ranges(model, chi, base)["shape"]
-    vals = FAMILY_SHAPES[model] if shapes is None else shapes
+    vals = (info.plot_shapes or _node_family(lib, model, chi, base)) if shapes is None else shapes
     vals = [float(s) for s in vals if lo <= float(s) <= hi]
     if not vals:
         raise LabqcError(f"no shape value of the family lies in the library range [{lo}, {hi}]")
     return vals
 
 
+def _node_family(lib, model, chi, base, n=6):
+    """Up to ``n`` tabulated shape nodes, evenly picked (for a model without plot_shapes)."""
+    t = lib.table(model, chi, base)
+    v = np.array(t.spec.axis("shape").values)
+    return tuple(v[np.unique(np.linspace(0, v.size - 1, min(n, v.size)).round().astype(int))])
+
+
 def _label(model, s):
-    return model if s is None else f"{_SYMBOL[model]} = {s:g}"
+    return model if s is None else f"{model_info(model).shape_param.label} = {s:g}"
+
+
+def _instantaneous_scaling(model) -> bool:
+    """True when the model's Hertz scales use its instantaneous modulus (E_ref·J(0+) = 1):
+    then Pi_u grows well above 1 and is drawn on a log axis."""
+    from labqc.materials import material
+
+    info = model_info(model)
+    kw = {info.modulus: 1.0, "tau": 1.0}
+    for p in info.params:
+        if p.name not in kw:
+            kw[p.name] = _inside(p)
+    m = material(model, **kw)
+    return abs(float(m.J0) * float(m.E_ref) - 1.0) < 1e-9
+
+
+def _inside(p) -> float:
+    """A value inside the admissible range of ``p`` (for a nominal material)."""
+    if np.isinf(p.hi):
+        return p.lo + 1.0
+    return 0.5 * (p.lo + p.hi)
+
+
+def _relaxed_ratio(model, s) -> float | None:
+    """E_eq/E_ref of a solid with an equilibrium modulus (its ``Y_eq`` declaration), else
+    None: the long-time Hertz limits are Pi_u = ratio^-0.4, Pi_a = ratio^0.4."""
+    f = model_info(model).aux.get("Y_eq")
+    return None if f is None or s is None else float(f(1.0, s))
 
 
 def plot_family(lib, model: str, out, chi: float = 0.0, nu: float = 0.0,
@@ -84,16 +147,17 @@ def plot_family(lib, model: str, out, chi: float = 0.0, nu: float = 0.0,
         x, r = _curve(lib, model, s, chi, nu, base)
         for ax, key in zip(axes, ("Pi_u", "Pi_rest", "Pi_a"), strict=True):
             ax.plot(x, r[key], label=_label(model, s))
-        if model == "SLS":
-            axes[0].axhline((1 - s) ** -0.4, ls=":", lw=0.8, color="0.5")
-            axes[2].axhline((1 - s) ** 0.4, ls=":", lw=0.8, color="0.5")
+        ratio = _relaxed_ratio(model, s)
+        if ratio is not None and ratio > 0 and abs(ratio - 1.0) > 1e-12:
+            axes[0].axhline(ratio ** -0.4, ls=":", lw=0.8, color="0.5")
+            axes[2].axhline(ratio ** 0.4, ls=":", lw=0.8, color="0.5")
     for ax, ylab in zip(axes, ("Π_u = u_ve/u_el", "Π_rest = v_final/V", "Π_a = a_ve/a_el"),
                         strict=True):
         ax.set_xscale("log")
         ax.set_xlabel("Π_τθ = τ/θ")
         ax.set_ylabel(ylab)
         ax.grid(True, which="both", lw=0.3)
-    if model in ("SLS", "PL", "LOG", "MX"):
+    if _instantaneous_scaling(model):
         axes[0].set_yscale("log")
         axes[2].set_yscale("log")
     where = "half-space" if not chi else f"χ = {chi:g}, ν = {nu:g}, {base} base"
@@ -105,7 +169,7 @@ def plot_family(lib, model: str, out, chi: float = 0.0, nu: float = 0.0,
 def plot_au_plane(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bonded") -> Path:
     """Pi_a against Pi_u for all models (log-log), with the elastic line Pi_a = 1/Pi_u."""
     fig, (ax,) = _figure(1, 6.0, 5.0)
-    colors = {"MX": "k", "SLS": "C0", "PL": "C1", "SRKV": "C2", "LOG": "C3"}
+    colors = {m: model_info(m).color for m in lib.models}
     for model in lib.models:
         for k, s in enumerate(_shapes(lib, model, None, chi, base)):
             _, r = _curve(lib, model, s, chi, nu, base)
@@ -123,55 +187,74 @@ def plot_au_plane(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bond
     return _save(fig, out)
 
 
-def plot_srkv_chart(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bonded",
-                    shapes=None) -> Path:
-    """SRKV identification chart: Pi_rest against Pi_u per gamma, iso-Pi_tau_theta lines."""
+def plot_chart(lib, model: str, out, chi: float = 0.0, nu: float = 0.0, base: str = "bonded",
+               shapes=None) -> Path:
+    """The identification chart of ``model``: for a solid Pi_rest against Pi_u per shape value
+    with iso-Pi_tau_theta lines (thesis Fig. 4.16a), for a fluid Pi_rest against
+    Pi_theta_tu = theta/t_u per shape value (Fig. 4.18a)."""
+    model = check_model(model)
+    info = model_info(model)
+    if info.shape is None:
+        raise LabqcError(f"{model} has no shape parameter: draw its family plot instead")
+    sym = info.shape_param.label
     fig, (ax,) = _figure(1, 6.0, 5.0)
-    gam = _shapes(lib, "SRKV", shapes, chi, base)
-    for g in gam:
-        _, r = _curve(lib, "SRKV", g, chi, nu, base)
-        ax.plot(r["Pi_u"], r["Pi_rest"], label=f"γ = {g:g}")
-    lo, hi = lib.ranges("SRKV", chi, base)["shape"]
-    gg = np.linspace(max(lo, 0.3), min(hi, 0.99), 60)
+    if info.fluid:
+        for s in _shapes(lib, model, shapes, chi, base):
+            _, r = _curve(lib, model, s, chi, nu, base)
+            ax.plot(r["Pi_theta_tu"], r["Pi_rest"], label=f"{sym} = {s:g}")
+        ax.set_xscale("log")
+        ax.set_xlabel("Π_θtu = θ/t_u")
+        ax.set_ylabel("Π_rest = v_final/V")
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(f"{model}: restitution against θ/t_u")
+        return _save(fig, out)
+    for s in _shapes(lib, model, shapes, chi, base):
+        _, r = _curve(lib, model, s, chi, nu, base)
+        ax.plot(r["Pi_u"], r["Pi_rest"], label=f"{sym} = {s:g}")
+    lo, hi = lib.ranges(model, chi, base)["shape"]
+    fam = _shapes(lib, model, shapes, chi, base)
+    ss = np.linspace(max(lo, min(fam)), min(hi, max(fam)), 60)
     for p in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0):
-        r = lib.lookup("SRKV", shape=gg, Pi_tau_theta=p, chi=chi, nu=nu, base=base)
+        r = lib.lookup(model, shape=ss, Pi_tau_theta=p, chi=chi, nu=nu, base=base)
         ax.plot(r["Pi_u"], r["Pi_rest"], "k:", lw=0.7)
         ax.annotate(f"Π_τθ={p:g}", (r["Pi_u"][-1], r["Pi_rest"][-1]), fontsize=6)
-    ax.set_xlabel("Π_u = u_ve/u_el (u_el with E∞)")
+    ax.set_xlabel(f"Π_u = u_ve/u_el (u_el with {info.modulus})")
     ax.set_ylabel("Π_rest = v_final/V")
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
-    ax.set_title("SRKV: restitution against penetration (identification chart)")
+    ax.set_title(f"{model}: restitution against penetration (identification chart)")
     return _save(fig, out)
+
+
+def plot_srkv_chart(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bonded",
+                    shapes=None) -> Path:
+    """The ``srkv-chart`` (:func:`plot_chart` of that model; kept for existing callers)."""
+    return plot_chart(lib, _chart_model("srkv" + _CHART), out, chi, nu, base, shapes)
 
 
 def plot_log_chart(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bonded",
                    shapes=None) -> Path:
-    """LOG identification chart: Pi_rest against Pi_theta_tu = theta/t_u per lam."""
-    fig, (ax,) = _figure(1, 6.0, 5.0)
-    for lam in _shapes(lib, "LOG", shapes, chi, base):
-        _, r = _curve(lib, "LOG", lam, chi, nu, base)
-        ax.plot(r["Pi_theta_tu"], r["Pi_rest"], label=f"λ = {lam:g}")
-    ax.set_xscale("log")
-    ax.set_xlabel("Π_θtu = θ/t_u")
-    ax.set_ylabel("Π_rest = v_final/V")
-    ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("LOG: restitution against θ/t_u")
-    return _save(fig, out)
+    """The ``log-chart`` (:func:`plot_chart` of that model; kept for existing callers)."""
+    return plot_chart(lib, _chart_model("log" + _CHART), out, chi, nu, base, shapes)
 
 
 def make_plot(kind: str, lib, out, model: str | None = None, chi: float = 0.0,
               nu: float = 0.0, base: str = "bonded") -> Path:
-    """Draw figure ``kind`` (one of :data:`PLOT_KINDS`) into ``out`` (.png or .pdf)."""
-    if kind not in PLOT_KINDS:
-        raise LabqcError(f"unknown plot {kind!r}; allowed: {', '.join(PLOT_KINDS)}")
+    """Draw figure ``kind`` (one of :func:`plot_kinds`) into ``out`` (.png or .pdf); the
+    family plot draws ``model`` (default: the library's first model with a shape parameter)."""
+    kinds = plot_kinds()
+    if kind not in kinds:
+        raise LabqcError(f"unknown plot {kind!r}; allowed: {', '.join(kinds)}")
     if kind == "family":
-        return plot_family(lib, model or "SRKV", out, chi, nu, base)
+        if model is None:
+            with_shape = [m for m in lib.models if model_info(m).shape is not None]
+            if not with_shape:
+                raise LabqcError("the library has no model with a shape parameter; give --model")
+            model = with_shape[0]
+        return plot_family(lib, model, out, chi, nu, base)
     if model is not None:
         raise LabqcError(f"--model applies to the family plot only, not to {kind}")
     if kind == "au-plane":
         return plot_au_plane(lib, out, chi, nu, base)
-    if kind == "srkv-chart":
-        return plot_srkv_chart(lib, out, chi, nu, base)
-    return plot_log_chart(lib, out, chi, nu, base)
+    return plot_chart(lib, _chart_model(kind), out, chi, nu, base)

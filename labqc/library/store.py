@@ -31,14 +31,9 @@ import numpy as np
 from labqc.errors import LabqcError
 from labqc.io.atomic import atomic_path
 from labqc.library.grid import GridSpec, TableSpec
-from labqc.library.groups import (
-    MODULUS_KEYS,
-    RESPONSE_DEFINITIONS,
-    RESPONSES,
-    SCALING_MODULUS,
-    SHAPE_KEYS,
-)
+from labqc.library.groups import RESPONSE_DEFINITIONS, RESPONSES
 from labqc.library.interp import LOG_RESPONSES
+from labqc.materials.registry import model_info
 
 __all__ = [
     "FORMAT",
@@ -145,9 +140,10 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
                 g.attrs["model"] = spec.model
                 g.attrs["kind"] = spec.kind
                 g.attrs["base"] = spec.base or ""
-                g.attrs["shape_key"] = SHAPE_KEYS[spec.model] or ""
-                g.attrs["modulus_key"] = MODULUS_KEYS[spec.model]
-                g.attrs["scaling_modulus"] = SCALING_MODULUS[spec.model]
+                info = model_info(spec.model)
+                g.attrs["shape_key"] = info.shape or ""
+                g.attrs["modulus_key"] = info.modulus
+                g.attrs["scaling_modulus"] = info.modulus_doc
                 g.attrs["axes"] = [a.name for a in spec.axes]
                 g.attrs["tol"] = spec.tol
                 g.attrs["spec_json"] = json.dumps(spec.to_json())

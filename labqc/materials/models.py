@@ -120,7 +120,11 @@ Maxwell.info = register(ModelInfo(
     params=(Param("E", "Pa", doc="modulus"), _tau("relaxation time")),
     modulus="E", modulus_doc="E (instantaneous modulus)",
     fluid=True, kernel="MX", color="k",
-    library={"halfspace": ShapeNodes(), "layer": ShapeNodes(), "quick": ShapeNodes()},
+    # the no-rebound limit lies near Pi_tau_theta = 0.22 (thesis §4.3.2: "not ejected"): finer
+    # Pi nodes there keep the band where the look-up cannot interpolate narrow
+    library={"halfspace": ShapeNodes(
+                 pi_extra=tuple(10.0 ** np.arange(-0.70, -0.45, 1.0 / 96.0))),
+             "layer": ShapeNodes(), "quick": ShapeNodes(pi_range=(-1.0, 2.0))},
 ))
 
 

@@ -30,11 +30,16 @@ __all__ = [
     "registered_models",
     "master_curve_models",
     "COORDINATES",
+    "AUX_QUANTITIES",
 ]
 
 #: Interpolation coordinates of a shape parameter: ``log10`` (log10 s), ``log1m``
 #: (-ln(1 - s)) and ``linear`` (s).
 COORDINATES = ("log10", "log1m", "linear")
+
+#: Auxiliary quantities a model can declare in ``ModelInfo.aux`` (see
+#: :mod:`labqc.identify.priors`).
+AUX_QUANTITIES = ("Y_eq", "lambda_over_E0", "beta")
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,28 @@ class ShapeNodes:
     extra: tuple[float, ...] = ()
     digits: int = 10
     values: tuple[float, ...] = ()
+    #: Interpolation coordinate of the axis (one of :data:`COORDINATES`); None: the model's
+    #: shape coordinate for a shape axis, ``linear`` for the axis of a fixed parameter.
+    coordinate: str | None = None
+    #: The table's Pi_tau_theta axis: ``pi_range`` = (log10 lo, log10 hi) instead of the
+    #: grid's default range, ``pi_extra`` = extra Pi_tau_theta nodes (e.g. near a no-rebound
+    #: limit, where the look-up cannot interpolate).
+    pi_range: tuple[float, float] | None = None
+    pi_extra: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        if self.coordinate is not None and self.coordinate not in COORDINATES:
+            raise LabqcError(f"library nodes: unknown coordinate {self.coordinate!r}; "
+                             f"allowed: {', '.join(COORDINATES)}")
+        if not self.values and self.n and not (math.isfinite(self.lo) and math.isfinite(self.hi)
+                                               and self.lo < self.hi and self.n >= 2):
+            raise LabqcError(f"library nodes need lo < hi (finite) and n >= 2, got lo={self.lo}, "
+                             f"hi={self.hi}, n={self.n}")
+
+    @property
+    def has_nodes(self) -> bool:
+        """True when the declaration gives node values (explicit or lo/hi/n)."""
+        return bool(self.values) or self.n > 0
 
 
 @dataclass(frozen=True)
@@ -158,7 +185,12 @@ class ModelInfo:
         What to give instead when an auxiliary quantity does not apply (for messages).
     library : dict
         Library shape nodes: ``{"halfspace": ShapeNodes, "layer": ShapeNodes,
-        "quick": ShapeNodes}``; the master-curve tables of this model.
+        "quick": ShapeNodes}``; the master-curve tables of this model (a kind left out has no
+        table in that grid: ``quick`` is the small smoke-test grid).
+    fixed_nodes : dict
+        Nodes of the extra library axis of every fixed parameter: name -> ShapeNodes (the
+        same nodes for every table kind) or name -> ``{kind: ShapeNodes}`` (kinds as in
+        ``library``). Every parameter of ``fixed`` of a model with master curves needs them.
     color : str
         Matplotlib colour of the model in comparison plots.
     """
@@ -183,6 +215,7 @@ class ModelInfo:
     aux: dict[str, Any] = field(default_factory=dict)
     aux_advice: str = ""
     library: dict[str, ShapeNodes] = field(default_factory=dict)
+    fixed_nodes: dict[str, Any] = field(default_factory=dict)
     color: str = "k"
 
     def __post_init__(self):
@@ -198,6 +231,21 @@ class ModelInfo:
         for f in self.fixed:
             if f not in names:
                 raise LabqcError(f"model {self.key}: fixed parameter {f!r} is not a parameter")
+            if f in (self.modulus, self.shape, "tau"):
+                raise LabqcError(f"model {self.key}: {f} is identified, it cannot be fixed")
+        for f in self.fixed_nodes:
+            if f not in self.fixed:
+                raise LabqcError(f"model {self.key}: fixed_nodes names {f!r}, which is not a "
+                                 f"fixed parameter ({', '.join(self.fixed) or 'none'})")
+        if self.library:
+            missing = [f for f in self.fixed if f not in self.fixed_nodes]
+            if missing:
+                raise LabqcError(f"model {self.key}: the library tables need fixed_nodes for "
+                                 f"{', '.join(missing)}")
+        bad = sorted(set(self.aux) - set(AUX_QUANTITIES))
+        if bad:
+            raise LabqcError(f"model {self.key}: unknown auxiliary quantity {bad}; allowed: "
+                             f"{', '.join(AUX_QUANTITIES)}")
 
     # -- derived facts ---------------------------------------------------------------------------
     @property
@@ -233,6 +281,63 @@ class ModelInfo:
     def has_master_curves(self) -> bool:
         """True when the library holds tables of this model."""
         return bool(self.library)
+
+    @property
+    def fixed_params(self) -> tuple[Param, ...]:
+        """Declarations of the fixed parameters, in ``fixed`` order."""
+        return tuple(self.param(f) for f in self.fixed)
+
+    @property
+    def identified(self) -> tuple[str, ...]:
+        """Parameters identification determines, in its order: modulus, [shape], tau."""
+        if self.shape is None:
+            return (self.modulus, "tau")
+        return (self.modulus, self.shape, "tau")
+
+    def fixed_axis_nodes(self, name: str, kind: str) -> ShapeNodes:
+        """The nodes of fixed parameter ``name`` in the tables of ``kind`` (a ``library``
+        key: halfspace, layer, quick)."""
+        if name not in self.fixed_nodes:
+            raise LabqcError(f"model {self.key} declares no library nodes for {name!r}")
+        d = self.fixed_nodes[name]
+        if isinstance(d, ShapeNodes):
+            return d
+        if kind not in d:
+            raise LabqcError(f"model {self.key} declares no {kind} library nodes for {name!r}")
+        return d[kind]
+
+    def check_fixed(self, fixed) -> dict[str, float]:
+        """Validate values of the fixed parameters: every one given, in its range, no other.
+
+        Returns the values as floats in ``fixed`` order; raises a LabqcError naming what is
+        missing, unknown or out of range.
+        """
+        fixed = dict(fixed or {})
+        unknown = sorted(set(fixed) - set(self.fixed))
+        if unknown:
+            allowed = ", ".join(self.fixed) if self.fixed else "none (it has no fixed parameter)"
+            raise LabqcError(f"model {self.key}: {', '.join(unknown)} cannot be given as a "
+                             f"fixed parameter; allowed: {allowed}")
+        missing = [f for f in self.fixed if f not in fixed]
+        if missing:
+            raise LabqcError(
+                f"model {self.key} needs the fixed parameter(s) "
+                + ", ".join(f"{f} {self.param(f).range_text()}" for f in missing)
+                + ": impacts do not determine them; give e.g. "
+                + " ".join(f"{f}=VALUE" for f in missing))
+        out = {}
+        for p in self.fixed_params:
+            v = fixed[p.name]
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise LabqcError(f"model {self.key}: {p.name} must be a number, got "
+                                 f"{v!r}") from None
+            if not p.admits(v):
+                raise LabqcError(f"model {self.key}: {p.name} must lie in {p.range_text()}, "
+                                 f"got {v!r}")
+            out[p.name] = v
+        return out
 
 
 _REGISTRY: dict[str, ModelInfo] = {}
