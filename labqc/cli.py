@@ -610,46 +610,6 @@ def design_cmd(
 
 # ------------------------------------------------------------------ identification (issue 6)
 
-_ID_UNITS = {"E": "Pa", "E0": "Pa", "E_inf": "Pa", "tau": "s", "alpha": "", "beta": "",
-             "gamma": "", "lam": ""}
-
-
-def _id_rig(rig: str | None, first_trace=None):
-    """The rig calibration: --rig FILE, else the one stored in an acquired .h5 trace."""
-    if rig is not None:
-        from labqc.calibration import load_rig
-
-        return load_rig(rig), str(rig)
-    if first_trace is not None:
-        cal = (first_trace.meta.get("calibration") or {}) if isinstance(
-            first_trace.meta.get("calibration"), dict) else {}
-        if cal.get("rig_toml"):
-            from labqc.calibration import parse_rig
-
-            src = f"{first_trace.meta.get('source', 'trace')} (stored)"
-            return parse_rig(cal["rig_toml"], source=src), src
-    return None, None
-
-
-def _id_setup(cal, R, M, thickness, radius, nu, base, shape, friction):
-    """RigSetup from the calibration (if any) with the direct options winning."""
-    from labqc.identify import RigSetup
-
-    over = {"R": R, "M": M, "thickness": thickness, "radius": radius, "nu": nu, "base": base,
-            "shape": shape, "friction_force": friction}
-    if cal is not None:
-        return RigSetup.from_calibration(cal, **over)
-    return RigSetup(**{k: v for k, v in over.items() if v is not None}, source="options")
-
-
-def _id_fmt_param(name: str, value: float, std: float, interval) -> str:
-    unit = _ID_UNITS.get(name, "")
-    lo, hi = interval
-    pm = f" ± {std:.2g}" if math.isfinite(std) else " (not identifiable)"
-    iv = f"   95 %: {lo:.4g} .. {hi:.4g}" if math.isfinite(hi) else ""
-    return f"{name:<11} {value:.5g}{pm} {unit}".rstrip() + iv
-
-
 @app.command("identify")
 @clean_errors
 def identify_cmd(
@@ -716,87 +676,25 @@ def identify_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Identify a creep law from impact traces (library, optional refinement, verification)."""
-    from pathlib import Path
+    from labqc.identify.workflow import identify_traces, report_lines
 
-    from labqc.identify import (
-        LibrarySettings,
-        VerificationThresholds,
-        aux_priors,
-        identify,
-        identify_creep,
-        identify_relaxation,
-        impact_from_trace,
-        read_creep,
-        read_relaxation,
-    )
-    from labqc.io import read_trace
-    from labqc.signal import AnalysisSettings, RigParams
-
-    trs = [read_trace(Path(p)) for p in traces]
-    cal, rig_source = _id_rig(rig, trs[0])
-    setup = _id_setup(cal, R, M, thickness, radius, nu, base, shape, friction)
-    params = RigParams.from_calibration(cal, source=rig_source) if cal else RigParams()
-    if fit_onset:
-        params = RigParams(M=params.M, R=params.R, friction_force=params.friction_force,
-                           surface_position=None, position_range=params.position_range,
-                           source=params.source)
-    asettings = AnalysisSettings(surface_position=surface)
-    impacts = [impact_from_trace(tr, params, settings=asettings, label=str(p), M=setup.M,
-                                 R=setup.R) for tr, p in zip(trs, traces, strict=True)]
-    rel = None
-    if relaxation is not None:
-        rel = identify_relaxation(read_relaxation(relaxation, depth=relaxation_depth), setup.R,
-                                  geometry=setup.shape, thickness=setup.thickness,
-                                  radius=setup.radius, base=setup.base, nu=setup.nu)
-    cr = None
-    if creep is not None:
-        cr = identify_creep(read_creep(creep, height=creep_height, stress=creep_stress))
-    priors = aux_priors(model, Y=Y, Y_std=Y_std, lambda_over_E0=lambda_over_E0,
-                        lambda_over_E0_std=lambda_over_E0_std, relaxation=rel, creep=cr)
-    feats = tuple(f.strip() for f in features.split(",") if f.strip())
-    th = VerificationThresholds.from_dict(parse_params(threshold))
-    res = identify(impacts, model, setup, priors=priors, library=library,
-                   refine_traces=refine, verification=verify, thresholds=th,
-                   library_settings=LibrarySettings(features=feats))
-    summary = res.summary()
-    summary["traces"] = list(traces)
-    summary["setup"] = setup.as_dict()
-    if rel is not None:
-        summary["relaxation"] = rel.summary()
-    if cr is not None:
-        summary["creep"] = cr.summary()
+    out = identify_traces(
+        traces, model, rig=rig,
+        overrides={"R": R, "M": M, "thickness": thickness, "radius": radius, "nu": nu,
+                   "base": base, "shape": shape, "friction_force": friction},
+        aux={"Y": Y, "Y_std": Y_std, "lambda_over_E0": lambda_over_E0,
+             "lambda_over_E0_std": lambda_over_E0_std},
+        relaxation=None if relaxation is None else (relaxation, relaxation_depth),
+        creep=None if creep is None else (creep, creep_height, creep_stress),
+        surface_position=surface, fit_onset=fit_onset,
+        features=tuple(f.strip() for f in features.split(",") if f.strip()),
+        library=library, refine_traces=refine, verification=verify,
+        thresholds=parse_params(threshold))
     if as_json:
-        typer.echo(json.dumps(to_jsonable(summary)))
+        typer.echo(json.dumps(to_jsonable(out.summary())))
         return
-    n = len(impacts)
-    typer.echo(f"model       {res.model} ({res.method}; {n} impact{'s' if n > 1 else ''}, "
-               f"features {', '.join(res.features)}; nu = {res.nu:g})")
-    for k, v in res.parameters.items():
-        typer.echo(_id_fmt_param(k, v, res.confidence[k], res.intervals[k]))
-    p = res.pi
-    typer.echo(f"{'groups':<11} Pi_u {p['Pi_u']:.4g}  Pi_rest {p['Pi_rest']:.4g}  "
-               f"Pi_tau_theta {p['Pi_tau_theta']:.4g}  Pi_theta_tu {p['Pi_theta_tu']:.4g}  "
-               f"chi {p['chi']:.3g}  (u_el {1e3 * p['u_el']:.4g} mm, theta "
-               f"{1e3 * p['theta']:.4g} ms)")
-    for pr in res.priors:
-        chk = pr.get("check", f"pull {pr.get('pull', float('nan')):+.2f}")
-        typer.echo(f"{'auxiliary':<11} {pr['name']} = {pr['value']:.4g} ± {pr['std']:.2g} "
-                   f"{pr['unit']} ({pr['source']}): fitted {pr['fitted']:.4g}; {chk}")
-    for c in res.candidates:
-        txt = ", ".join(f"{k} {v:.4g}" for k, v in c.parameters.items())
-        typer.echo(f"{'candidate':<11} {c.status}: {txt} -- {c.reason}")
-    typer.echo(f"{'identif.':<11} condition number {res.condition_number:.3g}, chi2 "
-               f"{res.chi2:.3g} ({res.dof} dof)")
-    v = res.verification
-    if v is not None:
-        parts = [f"{m} {100 * getattr(v, m):+.2f} %" for m in
-                 ("nrmse_u", "err_u_max", "err_t_u", "err_v_final", "err_a_max")
-                 if getattr(v, m) is not None]
-        typer.echo(f"{'verified':<11} {'PASSED' if v.passed else 'FAILED'}: "
-                   + ", ".join(parts)
-                   + (f" (failed: {', '.join(v.failed)})" if v.failed else ""))
-    for note in res.warnings:
-        typer.echo(f"warning: {note}")
+    for line in report_lines(out.identification):
+        typer.echo(line)
 
 
 @app.command("identify-relaxation")
@@ -827,8 +725,12 @@ def identify_relaxation_cmd(
     """Equilibrium indentation modulus Y from an indentation-relaxation record."""
     from labqc.identify import RelaxationSettings, identify_relaxation, read_relaxation
 
-    cal, _ = _id_rig(rig)
-    setup = _id_setup(cal, R, None, thickness, radius, nu, base, None, None)
+    from labqc.identify import RigSetup
+    from labqc.rig import load_rig
+
+    over = {"R": R, "thickness": thickness, "radius": radius, "nu": nu, "base": base}
+    setup = RigSetup.from_rig(load_rig(rig), **over) if rig is not None else RigSetup(
+        **{k: v for k, v in over.items() if v is not None}, source="options")
     res = identify_relaxation(
         read_relaxation(record, depth=depth), setup.R, geometry=geometry,
         thickness=setup.thickness, radius=setup.radius, base=setup.base, nu=setup.nu,

@@ -13,7 +13,10 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
 
 from labqc.errors import LabqcError
 from labqc.identify.conditions import ImpactData, RigSetup, condition_warnings
@@ -24,7 +27,8 @@ from labqc.identify.refinement import RefineSettings, refine
 from labqc.identify.result import Identification
 from labqc.identify.verification import VerificationThresholds, verify
 
-__all__ = ["identify", "impact_from_trace", "aux_priors", "DEFAULT_REL_STD_AUX"]
+__all__ = ["identify", "identify_traces", "impact_from_trace", "aux_priors",
+           "priors_from_spec", "TracesIdentification", "DEFAULT_REL_STD_AUX"]
 
 #: Relative standard uncertainty assumed for auxiliary values given without one.
 DEFAULT_REL_STD_AUX = {"Y_eq": 0.02, "lambda_over_E0": 0.03, "beta": None, "tau": 0.1,
@@ -144,3 +148,203 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
                 notes.append(w)
     return replace(result, provenance=prov, warnings=tuple(notes) + tuple(result.warnings))
 
+
+
+def priors_from_spec(model: str, aux: dict[str, float] | None) -> list[Prior]:
+    """Priors from auxiliary data as product specs and lot files write them (``Y_Pa``,
+    ``Y_rel_std``, ``lambda_over_E0_per_Pa``, ``lambda_over_E0_rel_std``, ``beta``,
+    ``beta_std``); relative uncertainties are turned into absolute ones."""
+    aux = dict(aux or {})
+
+    def std(value_key, std_key, relative):
+        if value_key not in aux or std_key not in aux:
+            return None
+        return aux[std_key] * aux[value_key] if relative else aux[std_key]
+
+    return aux_priors(model, Y=aux.get("Y_Pa"), Y_std=std("Y_Pa", "Y_rel_std", True),
+                      lambda_over_E0=aux.get("lambda_over_E0_per_Pa"),
+                      lambda_over_E0_std=std("lambda_over_E0_per_Pa", "lambda_over_E0_rel_std",
+                                             True),
+                      beta=aux.get("beta"), beta_std=std("beta", "beta_std", False))
+
+
+@dataclass(frozen=True, eq=False)
+class TracesIdentification:
+    """What :func:`identify_traces` made: the identification and everything it assumed.
+
+    Attributes
+    ----------
+    identification : Identification
+    setup : RigSetup
+        The assumed test (rig file, stored rig or defaults, with the options applied).
+    rig : labqc.rig.Rig or None
+        The rig description used (None: options and defaults only).
+    rig_source : str or None
+    impacts : tuple of ImpactData
+    relaxation, creep : auxiliary-test results or None
+    traces : tuple of str
+    """
+
+    identification: Any
+    setup: RigSetup
+    rig: Any
+    rig_source: str | None
+    impacts: tuple[ImpactData, ...]
+    relaxation: Any = None
+    creep: Any = None
+    traces: tuple[str, ...] = field(default_factory=tuple)
+
+    def summary(self) -> dict[str, Any]:
+        """The identification's JSON summary with the traces, setup and auxiliary tests."""
+        out = self.identification.summary()
+        out["traces"] = list(self.traces)
+        out["setup"] = self.setup.as_dict()
+        if self.relaxation is not None:
+            out["relaxation"] = self.relaxation.summary()
+        if self.creep is not None:
+            out["creep"] = self.creep.summary()
+        return out
+
+
+def _stored_rig(trace):
+    """The rig file stored in an acquired ``.h5`` trace, with its source, or (None, None)."""
+    cal = (trace.meta or {}).get("calibration")
+    if isinstance(cal, dict) and cal.get("rig_toml"):
+        from labqc.rig import parse_rig
+
+        src = f"{trace.meta.get('source', 'trace')} (stored)"
+        return parse_rig(cal["rig_toml"], source=src), src
+    return None, None
+
+
+def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] | None = None,
+                    aux: dict[str, Any] | None = None, relaxation=None, creep=None,
+                    surface_position: float | None = None, fit_onset: bool = False,
+                    features=("u_max", "t_u", "v_final"), library=None,
+                    refine_traces: bool = False, verification: bool = True,
+                    thresholds: dict[str, float] | None = None) -> TracesIdentification:
+    """The whole ``labqc identify``: trace files -> rig -> analysis -> priors -> identify.
+
+    Parameters
+    ----------
+    traces : sequence of path or Trace
+        Impacts on one specimen (fitted jointly).
+    model : str
+        A master-curve model (``labqc.materials.registry.master_curve_models()``).
+    rig : path or labqc.rig.Rig, optional
+        The rig description; default: the rig file stored in the first ``.h5`` trace.
+    overrides : dict, optional
+        :class:`RigSetup` fields that win over the rig (``R``, ``M``, ``thickness``,
+        ``radius``, ``nu``, ``base``, ``shape``, ``friction_force``; None values ignored; an
+        infinite thickness without a radius makes a half-space).
+    aux : dict, optional
+        Auxiliary values for :func:`aux_priors` (``Y``, ``Y_std``, ``lambda_over_E0``,
+        ``lambda_over_E0_std``, ``beta``, ``beta_std``, ``tau``, ``tau_std``, ``E_ref``,
+        ``E_ref_std``).
+    relaxation : (path, depth or None), optional
+        Indentation-relaxation record (Y from its plateau) and the held depth [m].
+    creep : (path, height or None, stress or None), optional
+        Creep record (lam/E0 or beta).
+    surface_position : float, optional
+        Contact-onset reference [m] overriding the rig's.
+    fit_onset : bool
+        Ignore the rig's surface position and fit the onset.
+    features : sequence of str
+    library, refine_traces, verification
+        As :func:`identify`.
+    thresholds : dict, optional
+        Verification thresholds (``VerificationThresholds.from_dict``).
+    """
+    from labqc.identify.creep import identify_creep
+    from labqc.identify.records import read_creep, read_relaxation
+    from labqc.identify.relaxation import identify_relaxation
+    from labqc.io import read_trace
+    from labqc.signal import AnalysisSettings, RigParams
+
+    paths = [t for t in traces]
+    if not paths:
+        raise LabqcError("no trace to identify from")
+    trs = [read_trace(Path(t)) if isinstance(t, str | Path) else t for t in paths]
+    names = [str(t) if isinstance(t, str | Path) else str(t.meta.get("source", "trace"))
+             for t in paths]
+    if rig is not None and not hasattr(rig, "impactor"):
+        from labqc.rig import load_rig
+
+        rig_obj, rig_source = load_rig(rig), str(rig)
+    elif rig is not None:
+        rig_obj, rig_source = rig, rig.source or "rig"
+    else:
+        rig_obj, rig_source = _stored_rig(trs[0])
+    over = dict(overrides or {})
+    if rig_obj is not None:
+        setup = RigSetup.from_rig(rig_obj, **over)
+    else:
+        setup = RigSetup(**{k: v for k, v in over.items() if v is not None}, source="options")
+    params = RigParams.from_calibration(rig_obj, source=rig_source) if rig_obj else RigParams()
+    if fit_onset:
+        params = replace(params, surface_position=None)
+    asettings = AnalysisSettings(surface_position=surface_position)
+    impacts = tuple(impact_from_trace(tr, params, settings=asettings, label=name, M=setup.M,
+                                      R=setup.R) for tr, name in zip(trs, names, strict=True))
+    rel = None
+    if relaxation is not None:
+        path, depth = relaxation
+        rel = identify_relaxation(read_relaxation(path, depth=depth), setup.R,
+                                  geometry=setup.shape, thickness=setup.thickness,
+                                  radius=setup.radius, base=setup.base, nu=setup.nu)
+    cr = None
+    if creep is not None:
+        path, height, stress = creep
+        cr = identify_creep(read_creep(path, height=height, stress=stress))
+    priors = aux_priors(model, **{k: v for k, v in (aux or {}).items() if v is not None},
+                        relaxation=rel, creep=cr)
+    th = VerificationThresholds.from_dict(dict(thresholds)) if thresholds else None
+    res = identify(list(impacts), model, setup, priors=priors, library=library,
+                   refine_traces=refine_traces, verification=verification, thresholds=th,
+                   library_settings=LibrarySettings(features=tuple(features)))
+    return TracesIdentification(identification=res, setup=setup, rig=rig_obj,
+                                rig_source=rig_source, impacts=impacts, relaxation=rel,
+                                creep=cr, traces=tuple(names))
+
+
+def _fmt_param(name: str, value: float, std: float, interval, unit: str) -> str:
+    lo, hi = interval
+    pm = f" ± {std:.2g}" if math.isfinite(std) else " (not identifiable)"
+    iv = f"   95 %: {lo:.4g} .. {hi:.4g}" if math.isfinite(hi) else ""
+    return f"{name:<11} {value:.5g}{pm} {unit}".rstrip() + iv
+
+
+def report_lines(res) -> list[str]:
+    """The text ``labqc identify`` prints for an :class:`Identification` (one line each)."""
+    from labqc.materials.registry import model_info
+
+    units = model_info(res.model).units
+    n = len(res.provenance.get("inputs", {}).get("impacts", ())) or 1
+    out = [f"model       {res.model} ({res.method}; {n} impact{'s' if n > 1 else ''}, "
+           f"features {', '.join(res.features)}; nu = {res.nu:g})"]
+    for k, v in res.parameters.items():
+        u = units.get(k, "")
+        out.append(_fmt_param(k, v, res.confidence[k], res.intervals[k], "" if u == "1" else u))
+    p = res.pi
+    out.append(f"{'groups':<11} Pi_u {p['Pi_u']:.4g}  Pi_rest {p['Pi_rest']:.4g}  "
+               f"Pi_tau_theta {p['Pi_tau_theta']:.4g}  Pi_theta_tu {p['Pi_theta_tu']:.4g}  "
+               f"chi {p['chi']:.3g}  (u_el {1e3 * p['u_el']:.4g} mm, theta "
+               f"{1e3 * p['theta']:.4g} ms)")
+    for pr in res.priors:
+        chk = pr.get("check", f"pull {pr.get('pull', float('nan')):+.2f}")
+        out.append(f"{'auxiliary':<11} {pr['name']} = {pr['value']:.4g} ± {pr['std']:.2g} "
+                   f"{pr['unit']} ({pr['source']}): fitted {pr['fitted']:.4g}; {chk}")
+    for c in res.candidates:
+        txt = ", ".join(f"{k} {v:.4g}" for k, v in c.parameters.items())
+        out.append(f"{'candidate':<11} {c.status}: {txt} -- {c.reason}")
+    out.append(f"{'identif.':<11} condition number {res.condition_number:.3g}, chi2 "
+               f"{res.chi2:.3g} ({res.dof} dof)")
+    v = res.verification
+    if v is not None:
+        parts = [f"{m} {100 * getattr(v, m):+.2f} %" for m in
+                 ("nrmse_u", "err_u_max", "err_t_u", "err_v_final", "err_a_max")
+                 if getattr(v, m) is not None]
+        out.append(f"{'verified':<11} {'PASSED' if v.passed else 'FAILED'}: " + ", ".join(parts)
+                   + (f" (failed: {', '.join(v.failed)})" if v.failed else ""))
+    out.extend(f"warning: {note}" for note in res.warnings)
+    return out

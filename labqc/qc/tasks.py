@@ -168,23 +168,6 @@ def analyse_file(path: str, rig_text: str | None = None, rig_source: str | None 
     return out
 
 
-def _priors(model: str, aux: dict[str, float]):
-    from labqc.identify import aux_priors
-
-    def std(value_key, std_key, relative):
-        if std_key not in aux:
-            return None
-        return aux[std_key] * aux[value_key] if relative else aux[std_key]
-
-    return aux_priors(model, Y=aux.get("Y_Pa"), Y_std=std("Y_Pa", "Y_rel_std", True)
-                      if "Y_Pa" in aux else None,
-                      lambda_over_E0=aux.get("lambda_over_E0_per_Pa"),
-                      lambda_over_E0_std=std("lambda_over_E0_per_Pa", "lambda_over_E0_rel_std",
-                                             True) if "lambda_over_E0_per_Pa" in aux else None,
-                      beta=aux.get("beta"),
-                      beta_std=std("beta", "beta_std", False) if "beta" in aux else None)
-
-
 def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model: str,
                       setup: dict[str, Any], auxiliary: dict[str, float] | None = None,
                       refine: bool = False, verify: bool = True,
@@ -222,13 +205,14 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
                            "identification": None, "overlays": []}
     try:
         from labqc.identify import ImpactData, RigSetup, VerificationThresholds, identify
+        from labqc.identify.workflow import priors_from_spec
         from labqc.identify.verification import measured_history, simulated_position
         from labqc.solvers import simulate
 
         rs = RigSetup(**setup)
         imps = [ImpactData.from_kinematics(kin, tr, label=label) for label, tr, kin in impacts]
         th = VerificationThresholds.from_dict(thresholds) if thresholds else None
-        idn = identify(imps, model, rs, priors=_priors(model, auxiliary or {}), library=library,
+        idn = identify(imps, model, rs, priors=priors_from_spec(model, auxiliary), library=library,
                        refine_traces=refine, verification=verify, thresholds=th, verify_tol=tol)
         out["identification"] = idn
         mat = idn.material
