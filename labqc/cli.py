@@ -831,6 +831,9 @@ def qc_cmd(
         help="lot register (JSON lines) for the control charts: 'default' = "
              "register-<product>.jsonl beside the report, 'none' = no history, or a file")
     ] = "default",
+    register_incomplete: Annotated[bool, typer.Option(
+        "--register-incomplete", help="enter the lot into the register even when its verdict "
+                                      "is INCOMPLETE (default: only PASS and FAIL lots)")] = False,
     refine: Annotated[bool | None, typer.Option(
         "--refine/--no-refine", help="full-trace refinement of the identification "
                                      "(default: as the spec says)")] = None,
@@ -849,6 +852,7 @@ def qc_cmd(
     show, done = progress_printer(not (quiet or as_json))
     try:
         res = run_qc(lot_dir, spec, out=out, register=register, pdf=pdf, rig=rig,
+                     register_incomplete=register_incomplete,
                      workers=workers, scheduler=scheduler, refine=refine, lot_id=lot,
                      operator=operator, progress=show)
     finally:

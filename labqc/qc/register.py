@@ -12,6 +12,9 @@ Each line is one JSON object::
 impacts) and identified parameter, in SI units (``null`` where undefined). Running QC again
 on a lot already in the register replaces its line and keeps its place; the file is
 rewritten atomically. Lots of other products in the same file are kept and ignored.
+Concurrent QC runs on one register are serialised by an exclusive lock on a companion file
+``<register>.lock`` (``fcntl.flock``; held for the read-merge-write only), so no run loses
+another's entry.
 
 The control charts (:func:`control_from_register`) take each lot as a subgroup of its
 specimen values: an X̄–R chart, or X–mR when every lot has a single specimen; the
@@ -20,8 +23,11 @@ capability Cpk uses the band's limits and the chart's within-lot σ̂.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +38,8 @@ from labqc.qc.spc import capability, control_chart
 from labqc.qc.spec import MEASURED_QUANTITIES
 
 __all__ = ["REGISTER_FORMAT", "register_entry", "read_register", "update_register",
-           "merge_entry", "write_register", "control_from_register", "default_register_path"]
+           "merge_entry", "write_register", "control_from_register", "default_register_path",
+           "register_lock"]
 
 REGISTER_FORMAT = "labqc-lot-register"
 REGISTER_VERSION = 1
@@ -122,16 +129,43 @@ def write_register(path: str | Path, entries: list[dict[str, Any]]) -> Path:
         json.dumps(e, ensure_ascii=False, allow_nan=False) + "\n" for e in entries))
 
 
+@contextlib.contextmanager
+def register_lock(path: str | Path) -> Iterator[None]:
+    """Hold the exclusive lock of register ``path`` (``<path>.lock``; blocks until free).
+
+    Where the platform has no ``fcntl`` (Windows) the lock is a no-op and concurrent QC runs
+    on one register must be avoided.
+    """
+    lock = Path(str(path) + ".lock")
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    except OSError as exc:
+        raise LabqcError(f"lot register {path}: cannot open its lock file {lock}: "
+                         f"{exc.strerror}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
 def update_register(path: str | Path, entry: dict[str, Any]) -> list[dict[str, Any]]:
-    """Add (or replace) a lot's entry and rewrite the file atomically.
+    """Add (or replace) a lot's entry and rewrite the file atomically, under the register's
+    lock (:func:`register_lock`).
 
     Returns
     -------
     list of dict
         The entries of the entry's product, in register order.
     """
-    entries = merge_entry(read_register(path), entry)
-    write_register(path, entries)
+    with register_lock(path):
+        entries = merge_entry(read_register(path), entry)
+        write_register(path, entries)
     return [e for e in entries if e["product"] == entry["product"]]
 
 

@@ -17,6 +17,7 @@ from labqc.qc.register import (
     merge_entry,
     read_register,
     register_entry,
+    register_lock,
     write_register,
 )
 from labqc.qc.result import LotResult
@@ -40,7 +41,7 @@ def default_report_path(spec: ProductSpec, lot_id: str, folder: str | Path | Non
 
 def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
            out: str | Path | None = None, register: str | Path | None = "default",
-           pdf: bool = True, **options) -> LotResult:
+           pdf: bool = True, register_incomplete: bool = False, **options) -> LotResult:
     """QC of a lot with all outputs: PDF report, JSON, CSV table and the lot register.
 
     Parameters
@@ -55,11 +56,16 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         ``None`` or ``"none"``: no register (the control charts show this lot alone).
     pdf : bool
         Write the PDF report (JSON and CSV are always written).
+    register_incomplete : bool
+        Enter an INCOMPLETE lot into the register too (by default only lots with a PASS or
+        FAIL verdict enter it: a lot that could not be judged is no point of a control chart).
     **options
         :func:`labqc.qc.evaluate_lot` keywords (``rig``, ``workers``, ``scheduler``,
         ``refine``, ``operator``, ``lot_id``, ``library``, ``analysis_settings``, ``progress``).
 
-    Every file is written atomically (temporary file + rename); the register last.
+    Every file is written atomically (temporary file + rename); the register last, under
+    its lock (:func:`labqc.qc.register.register_lock`), merged with what other runs wrote
+    meanwhile.
     """
     if not isinstance(spec, ProductSpec):
         spec = load_spec(spec)
@@ -74,6 +80,11 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
     else:
         reg_path = Path(register)
     entry = register_entry(result, report=str(pdf_path))
+    if reg_path and result.verdict == "incomplete" and not register_incomplete:
+        result = replace(result, notes=tuple(result.notes) + (
+            f"the lot is INCOMPLETE and was not entered into the register {reg_path} "
+            "(--register-incomplete enters it)",))
+        reg_path = None
     entries = merge_entry(read_register(reg_path), entry) if reg_path else [entry]
     control = control_from_register([e for e in entries if e["product"] == spec.code], spec)
     outputs = {"json": str(pdf_path.with_suffix(".json")), "csv": str(pdf_path.with_suffix(
@@ -96,5 +107,6 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
                                                   ensure_ascii=False) + "\n")
     atomic_write_text(outputs["csv"], result.csv_text())
     if reg_path:
-        write_register(reg_path, entries)
+        with register_lock(reg_path):  # another run may have added its lot meanwhile
+            write_register(reg_path, merge_entry(read_register(reg_path), entry))
     return result
