@@ -62,7 +62,8 @@ def read_csv_rows(path, *, delimiter: str = ",", what: str = "file", strict_meta
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        # utf-8-sig: spreadsheet exports start with a byte-order mark, which is no header text
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise LabqcError(f"{what} {path} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
