@@ -44,7 +44,23 @@ from labqc.identify.records import CreepRecord
 
 __all__ = ["CreepSettings", "CreepResult", "identify_creep", "CREEP_MODELS"]
 
-CREEP_MODELS = ("LOG", "PL")
+
+
+def _creep_forms() -> dict[str, tuple[str, ...]]:
+    """Which models each form of the creep analysis gives priors for, from the registry:
+    the logarithmic form (lam/E0 [and tau]) for the models declaring ``lambda_over_E0``, the
+    power law (beta) for those declaring ``beta`` (``ModelInfo.aux``)."""
+    from labqc.identify.priors import models_with
+
+    return {"lambda_over_E0": models_with("lambda_over_E0"), "beta": models_with("beta")}
+
+
+def __getattr__(name: str):
+    # CREEP_MODELS: the models a creep test gives auxiliary data for (from the registry)
+    if name == "CREEP_MODELS":
+        f = _creep_forms()
+        return (*f["lambda_over_E0"], *f["beta"])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -114,7 +130,8 @@ class CreepResult:
     model_check : dict
         Per model (LOG, PL): ``consistent`` and ``reason``.
     chi2_red : dict
-        Reduced chi² of the straight line ("line") and the LOG form ("LOG").
+        Reduced chi² of the straight line ("line") and of the logarithmic form, keyed by
+        the model(s) it belongs to ("LOG").
     bins : dict
         The rate table: ``t`` (from the origin), ``rate``, ``rate_std``, ``used``.
     warnings : tuple of str
@@ -158,11 +175,12 @@ class CreepResult:
         src = f"creep test ({self.provenance.get('source', 'record')})"
         chk = self.model_check.get(model)
         if chk is None:
-            raise LabqcError(f"a creep test gives auxiliary data for {', '.join(CREEP_MODELS)}; "
-                             f"not for {model}")
+            f = _creep_forms()
+            raise LabqcError(f"a creep test gives auxiliary data for "
+                             f"{', '.join((*f['lambda_over_E0'], *f['beta']))}; not for {model}")
         if not chk["consistent"]:
             raise LabqcError(f"the creep record contradicts the {model} model: {chk['reason']}")
-        if model == "LOG":
+        if model in _creep_forms()["lambda_over_E0"]:
             out = [Prior("lambda_over_E0", self.lambda_over_E0, self.lambda_over_E0_std,
                          source=src)]
             if self.tau is not None and self.tau_std is not None:
@@ -460,6 +478,9 @@ def identify_creep(rec: CreepRecord, *, settings: CreepSettings | None = None,
         lambda_over_E0=float(kappa), lambda_over_E0_std=float(kappa_std), tau=tau_val,
         tau_std=tau_std, tau_upper=tau_upper, tau_note=tau_note, beta=beta_val,
         beta_std=beta_std, beta_note=beta_note, J1=J1, tau_pl=tau_pl,
-        model_check={"LOG": log_chk, "PL": pl_chk},
-        chi2_red={"line": float(chi2_line), "LOG": float(chi2_log / dof)}, bins=table,
+        model_check={**{m: log_chk for m in _creep_forms()["lambda_over_E0"]},
+                     **{m: pl_chk for m in _creep_forms()["beta"]}},
+        chi2_red={"line": float(chi2_line),
+                  **{m: float(chi2_log / dof) for m in _creep_forms()["lambda_over_E0"]}},
+        bins=table,
         warnings=tuple(warnings), provenance=prov)

@@ -23,7 +23,8 @@ import numpy as np
 
 from labqc.errors import LabqcError
 from labqc.library.grid import to_coord
-from labqc.library.groups import RESPONSES, SHAPE_KEYS, SHAPE_RANGES, check_model
+from labqc.library.groups import RESPONSES, check_model
+from labqc.materials.registry import model_info
 
 __all__ = ["LibraryCurves", "SimulationCurves", "default_curves"]
 
@@ -102,8 +103,8 @@ class LibraryCurves:
         return plan
 
     def responses(self, model: str, shape, Pi_tau_theta, chi=0.0, nu=0.0, base="bonded",
-                  layered: bool = False, errors=RESPONSES, with_status: bool = True
-                  ) -> dict[str, Any]:
+                  layered: bool = False, errors=RESPONSES, with_status: bool = True,
+                  fixed=None) -> dict[str, Any]:
         """Responses at query points inside the table's ranges; see :meth:`SimulationCurves`.
 
         The same interpolation and error estimate as :meth:`MasterCurveLibrary.lookup` (the
@@ -116,12 +117,17 @@ class LibraryCurves:
         ``with_status=False`` skips the status of points without a value (``status`` is
         None; ``ok`` is still given).
         """
-        plan = self._plan(model if model in SHAPE_KEYS else check_model(model), bool(layered),
-                          base)
+        plan = self._plan(check_model(model), bool(layered), base)
         x = np.atleast_1d(np.asarray(Pi_tau_theta, float)).ravel()
-        given = {"Pi_tau_theta": x, "shape": shape, "chi": chi, "nu": nu}
+        info = model_info(model)
+        fixed = info.check_fixed(fixed) if (fixed or info.fixed) else {}
+        given = {"Pi_tau_theta": x, "shape": shape, "chi": chi, "nu": nu, **fixed}
         coords = []
         for name, lo, hi, coordinate in plan.axes:
+            if name in fixed and not lo - 1e-9 * abs(lo) <= fixed[name] <= hi + 1e-9 * abs(hi):
+                raise LabqcError(f"{model}: the fixed parameter {name} = {fixed[name]:g} is "
+                                 f"outside the library's range [{lo:g}, {hi:g}]; use "
+                                 "library='simulate' (direct simulation) for other values")
             v = np.clip(np.asarray(given[name], float), lo, hi)
             if v.shape != x.shape:
                 v = np.broadcast_to(v, x.shape)
@@ -161,14 +167,16 @@ class LibraryCurves:
             full = {k: np.broadcast_to(np.asarray(given[k], float), x.shape)
                     for k in ("shape", "chi", "nu")}
             finite = np.isfinite(x) & np.isfinite(full["chi"]) & np.isfinite(full["nu"])
-            if SHAPE_KEYS[model]:
+            has_shape = model_info(model).shape is not None
+            if has_shape:
                 finite &= np.isfinite(full["shape"])
             bad = ~ok & finite  # a non-finite query has no status to look up
             if bad.any():
                 sub = {k: v[bad] for k, v in full.items()}
-                r = self.lib.lookup(model, shape=sub["shape"] if SHAPE_KEYS[model] else None,
+                r = self.lib.lookup(model, shape=sub["shape"] if has_shape else None,
                                     Pi_tau_theta=x[bad], chi=sub["chi"] if layered else 0.0,
-                                    nu=sub["nu"] if layered else 0.0, base=base)
+                                    nu=sub["nu"] if layered else 0.0, base=base,
+                                    fixed=fixed or None)
                 status[bad] = np.atleast_1d(np.asarray(r["status"]))
             status[~ok & ~finite] = "unavailable"
             status[~ok & (status == "ok")] = "unavailable"
@@ -208,32 +216,35 @@ class SimulationCurves:
 
     def ranges(self, model: str, layered: bool = False, base: str = "bonded"
                ) -> dict[str, tuple[float, float]]:
-        model = check_model(model)
+        info = model_info(check_model(model))
         out: dict[str, tuple[float, float]] = {"Pi_tau_theta": (1e-3, 1e3)}
-        if SHAPE_RANGES[model] is not None:
-            out["shape"] = {"SLS": (0.01, 0.99), "PL": (0.1, 1.0), "SRKV": (0.0, 0.99),
-                            "LOG": (0.1, 100.0)}[model]
+        if info.shape is not None:
+            out["shape"] = info.curve_shape_range or info.shape_bounds
+        for p in info.fixed_params:  # any admissible value: simulated on demand
+            out[p.name] = (p.lo, p.hi)
         if layered:
             out["chi"] = (0.0, 1.0)
             out["nu"] = (0.0, 0.45)
         return out
 
     def shape_nodes(self, model: str, layered: bool = False, base: str = "bonded"):
-        from labqc.library.grid import SHAPE_COORDINATE, from_coord, to_coord
+        from labqc.library.grid import from_coord, to_coord
 
         model = check_model(model)
         r = self.ranges(model, layered, base).get("shape")
         if r is None:
             return None
-        cs = np.linspace(*to_coord(np.array(r), SHAPE_COORDINATE[model]), 9)
-        return from_coord(cs, SHAPE_COORDINATE[model])
+        coordinate = model_info(model).shape_coordinate
+        cs = np.linspace(*to_coord(np.array(r), coordinate), 9)
+        return from_coord(cs, coordinate)
 
     def responses(self, model: str, shape, Pi_tau_theta, chi=0.0, nu=0.0, base="bonded",
-                  layered: bool = False, errors=RESPONSES, with_status: bool = True
-                  ) -> dict[str, Any]:
+                  layered: bool = False, errors=RESPONSES, with_status: bool = True,
+                  fixed=None) -> dict[str, Any]:
         """Responses at every query point, each by one simulation (``errors`` and
         ``with_status`` are accepted
         for the interface of :meth:`LibraryCurves.responses`; all errors are returned).
+        ``fixed`` holds the values of the model's fixed parameters (scalars), if it has any.
 
         Returns a dict with arrays ``Pi_u``, ``Pi_rest``, ``Pi_a``, ``t_u_theta``,
         ``t_a_theta``, ``t_contact_theta``, ``error`` (dict of absolute errors, tol·|value|),
@@ -242,6 +253,8 @@ class SimulationCurves:
         from labqc.library.builder import evaluate_point
 
         model = check_model(model)
+        info = model_info(model)
+        fixed = info.check_fixed(fixed) if (fixed or info.fixed) else None
         x = np.atleast_1d(np.asarray(Pi_tau_theta, float))
         s = np.broadcast_to(np.asarray(shape if shape is not None else np.nan, float), x.shape)
         c = np.broadcast_to(np.asarray(chi if layered else 0.0, float), x.shape)
@@ -252,7 +265,8 @@ class SimulationCurves:
         for i in range(x.size):
             st, v, _, _ = evaluate_point(model, kind, None if np.isnan(s.flat[i]) else
                                          float(s.flat[i]), float(c.flat[i]), float(n.flat[i]),
-                                         float(x.flat[i]), self.tol, self.settings)
+                                         float(x.flat[i]), self.tol, self.settings,
+                                         fixed=fixed)
             self.n_evaluations += 1
             status[i] = {0: "ok", 1: "no rebound"}.get(st, "unavailable")
             vals[i] = v

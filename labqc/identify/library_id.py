@@ -41,6 +41,7 @@ from labqc.identify.conditions import FEATURES, ImpactData, RigSetup
 from labqc.identify.curves import default_curves
 from labqc.identify.lm import levenberg_marquardt, levenberg_marquardt_many
 from labqc.identify.models import ModelSpec, model_spec
+from labqc.materials.registry import model_info
 from labqc.identify.priors import Prior, check_priors
 from labqc.identify.result import Candidate, Identification
 from labqc.solvers.hertz import hertz_scales
@@ -243,7 +244,8 @@ class _Problem:
             shape = np.clip(np.repeat(s[:, None], n_i, axis=1), s_lo, s_hi).ravel()
         r = self.curves.responses(self.spec.name, shape, Pc.ravel(), chic.ravel(), self.nu,
                                   self.base, self.layered,
-                                  errors=self._err_keys if full else (), with_status=full)
+                                  errors=self._err_keys if full else (), with_status=full,
+                                  fixed=self.spec.fixed_values)
         self.n_eval += P.size
         scale = {"u_el": u_el, "theta": theta, "a_el": self.scales1["a_el"][None, :] / fac,
                  "V": self.scales1["V"][None, :]}
@@ -381,7 +383,9 @@ def _scan(pb: _Problem, settings: LibrarySettings) -> list[tuple[np.ndarray, flo
         E = np.full(Lf.size, names["E_ref"].value)
     elif "Y_eq" in names:
         Yeq = names["Y_eq"].value * (1.0 - nu * nu)
-        E = np.full(Lf.size, Yeq) if spec.name == "SRKV" else Yeq / (1.0 - S)
+        # the model's E_eq(E_ref, shape) is linear in E_ref (registry ModelInfo.aux)
+        E = Yeq / (np.asarray(model_info(spec.name).aux["Y_eq"](1.0, S), float)
+                   * np.ones(Lf.size))
     elif "lambda_over_E0" in names:
         E = S / names["lambda_over_E0"].value
     else:
@@ -600,7 +604,7 @@ def _covariance(pb: _Problem, q) -> tuple[np.ndarray, float]:
 
 def _param_stats(spec: ModelSpec, q, cov):
     params = spec.params_from_q(q)
-    names = list(params)
+    names = list(spec.param_names)  # the identified ones; fixed parameters are given exactly
     Jp = spec.jacobian_params(q)
     if np.all(np.isfinite(cov)):
         cov_p = Jp @ cov @ Jp.T
@@ -627,6 +631,9 @@ def _param_stats(spec: ModelSpec, q, cov):
         a = spec.params_from_q(lo_q)[name]
         b = spec.params_from_q(hi_q)[name]
         intervals[name] = (float(min(a, b)), float(max(a, b)))
+    for name, v in spec.fixed:
+        conf[name] = 0.0
+        intervals[name] = (v, v)
     return params, conf, intervals, corr
 
 
@@ -682,23 +689,29 @@ def _check_prior(pb: _Problem, q, k: int, settings: LibrarySettings) -> dict:
 
 
 def identify_library(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
-                     library=None, settings: LibrarySettings | None = None) -> Identification:
+                     library=None, settings: LibrarySettings | None = None,
+                     fixed=None) -> Identification:
     """Identify a creep law from impact features with the master curves.
 
     Parameters
     ----------
     impacts : ImpactData or sequence of ImpactData
         Measured impacts (same specimen; different velocities are fitted jointly).
-    model : str
-        MX, SLS, PL, SRKV or LOG.
+    model : str or ModelSpec
+        A model with master curves (MX, SLS, PL, SRKV, LOG, ...; the registry's), or its
+        :func:`~labqc.identify.models.model_spec` with the fixed parameters' values.
     setup : RigSetup, optional
         Impactor and specimen (default: the reference rig on a half-space).
     priors : sequence of Prior
         Auxiliary data: ``Y_eq`` (relaxation plateau, SRKV/SLS), ``lambda_over_E0`` (creep
-        test, LOG), ``beta`` (PL), ``tau``, ``E_ref``.
+        test, LOG), ``beta`` (PL), ``tau``, ``E_ref`` (which apply to which model: the
+        registry's ``ModelInfo.aux``).
     library : path, MasterCurveLibrary, "simulate" or None
         The curve source (default: the bundled library; direct simulation if it is missing).
     settings : LibrarySettings, optional
+    fixed : dict, optional
+        Values of the model's fixed parameters, which impacts do not determine (e.g.
+        ``{"q": 0.5}`` for FZ); required for such a model, refused for the others.
 
     Returns
     -------
@@ -713,7 +726,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
     t_start = time.perf_counter()
     settings = settings or LibrarySettings()
     setup = setup or RigSetup()
-    spec = model_spec(model)
+    spec = model_spec(model, fixed).require_fixed()
     imps = [impacts] if isinstance(impacts, ImpactData) else list(impacts)
     if not imps or not all(isinstance(i, ImpactData) for i in imps):
         raise LabqcError("impacts must be one or more ImpactData")

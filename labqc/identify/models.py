@@ -1,12 +1,20 @@
-"""Parameterisation of the five creep laws for identification.
+"""Parameterisation of the creep laws for identification.
 
 Each model is identified in the coordinates ``q = (ln E_ref, c, ln tau)``: the logarithm of
 the reference modulus (``material.E_ref``: E for MX, E0 for SLS/PL/LOG, E_inf for SRKV), the
 shape parameter in the interpolation coordinate of the master curves (``c``; none for MX) and
-the logarithm of the characteristic time. The shape coordinates are those of
-:data:`labqc.library.grid.SHAPE_COORDINATE`: ``-ln(1 - s)`` for SLS alpha and SRKV gamma,
-``log10`` for LOG lam, linear for PL beta. Every coordinate maps the admissible range onto an
-interval, so box bounds keep parameters physical.
+the logarithm of the characteristic time. The shape coordinates are the registry's
+(``ModelInfo.shape_coordinate``): ``-ln(1 - s)`` for SLS alpha and SRKV gamma, ``log10`` for
+LOG lam, linear for PL beta. Every coordinate maps the admissible range onto an interval, so
+box bounds keep parameters physical.
+
+A model's *fixed* parameters (``ModelInfo.fixed``, e.g. the fractional order q of FZ) are not
+identified: an impact does not determine them. They are given (``model_spec("FZ",
+fixed={"q": 0.5})``) and carried through as known values: every parameter dict the
+identification returns holds them, with zero uncertainty.
+
+Every fact comes from the model registry (:mod:`labqc.materials.registry`), so a newly
+registered model with master curves is identifiable without a change here.
 """
 
 from __future__ import annotations
@@ -17,17 +25,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from labqc.errors import LabqcError
-from labqc.library.grid import SHAPE_COORDINATE, from_coord, to_coord
-from labqc.library.groups import MODELS, MODULUS_KEYS, SHAPE_KEYS
+from labqc.library.grid import from_coord, to_coord
+from labqc.library.groups import check_model
+from labqc.materials.registry import master_curve_models, model_info
 
-__all__ = ["ModelSpec", "model_spec", "IDENTIFIABLE_MODELS"]
+__all__ = ["ModelSpec", "model_spec", "IDENTIFIABLE_MODELS", "identifiable_models"]
 
-#: Models the identification handles (the master-curve models).
-IDENTIFIABLE_MODELS = MODELS
 
-#: Admissible shape ranges used as bounds by refinement (a little inside the constructors').
-_SHAPE_BOUNDS = {"SLS": (1e-4, 0.9999), "PL": (0.01, 1.0), "SRKV": (0.0, 0.9999),
-                 "LOG": (1e-3, 1e4)}
+def identifiable_models() -> tuple[str, ...]:
+    """Models the identification handles: the registered models with master curves."""
+    return master_curve_models()
+
+
+def __getattr__(name: str):
+    # IDENTIFIABLE_MODELS follows the registry (computed at each access)
+    if name == "IDENTIFIABLE_MODELS":
+        return identifiable_models()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -37,7 +51,7 @@ class ModelSpec:
     Attributes
     ----------
     name : str
-        MX, SLS, PL, SRKV or LOG.
+        The model key (MX, SLS, PL, SRKV, LOG, ...: a registered model with master curves).
     modulus_key : str
         Constructor keyword of the reference modulus (E, E0 or E_inf).
     shape_key : str or None
@@ -48,6 +62,10 @@ class ModelSpec:
         Admissible shape range used as bounds.
     fluid : bool
         True for the fluids (MX, PL, LOG: no equilibrium modulus).
+    fixed : tuple of (str, float)
+        The given values of the model's fixed parameters (``ModelInfo.fixed``), in order;
+        empty for models without (and for a spec made without them, which can describe but
+        not identify such a model: :meth:`require_fixed`).
     """
 
     name: str
@@ -56,6 +74,22 @@ class ModelSpec:
     coordinate: str | None
     shape_bounds: tuple[float, float] | None
     fluid: bool
+    fixed: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def fixed_names(self) -> tuple[str, ...]:
+        """Names of the model's fixed parameters (given or not), from the registry."""
+        return model_info(self.name).fixed
+
+    @property
+    def fixed_values(self) -> dict[str, float]:
+        """The fixed parameters' values by name (e.g. ``{"q": 0.5}``)."""
+        return dict(self.fixed)
+
+    def require_fixed(self) -> ModelSpec:
+        """This spec, or a LabqcError naming the fixed parameters that must be given."""
+        model_info(self.name).check_fixed(self.fixed_values)
+        return self
 
     @property
     def n_params(self) -> int:
@@ -95,20 +129,23 @@ class ModelSpec:
         return np.array([math.log(E), float(self.to_c(params[self.shape_key])), math.log(tau)])
 
     def params_from_q(self, q) -> dict[str, float]:
-        """q -> parameter dict (constructor names, without nu)."""
+        """q -> parameter dict (constructor names, without nu; the fixed parameters'
+        given values after the identified ones)."""
         q = np.asarray(q, float)
         with np.errstate(over="ignore"):  # e^q beyond the float range is inf, not an error
             out = {self.modulus_key: float(np.exp(q[0]))}
             if self.shape_key is not None:
                 out[self.shape_key] = float(self.from_c(q[1]))
             out["tau"] = float(np.exp(q[-1]))
+        out.update(self.fixed)
         return out
 
     def material(self, params: dict, nu: float = 0.0):
-        """The labqc material of these parameters."""
+        """The labqc material of these parameters (fixed parameters missing from ``params``
+        are taken from the spec)."""
         from labqc.materials import material
 
-        kw = {k: float(v) for k, v in params.items() if k != "nu"}
+        kw = {**self.fixed_values, **{k: float(v) for k, v in params.items() if k != "nu"}}
         return material(self.name, nu=float(nu), **kw)
 
     def shape_c_bounds(self) -> tuple[float, float] | None:
@@ -129,13 +166,31 @@ class ModelSpec:
         return np.diag(d)
 
 
-def model_spec(model: str) -> ModelSpec:
-    """The :class:`ModelSpec` of a model name (case-insensitive)."""
-    key = str(model).strip().upper()
-    if key not in IDENTIFIABLE_MODELS:
-        raise LabqcError(f"unknown model {model!r} for identification; allowed: "
-                         f"{', '.join(IDENTIFIABLE_MODELS)}")
-    shape_key = SHAPE_KEYS[key]
-    return ModelSpec(name=key, modulus_key=MODULUS_KEYS[key], shape_key=shape_key,
-                     coordinate=SHAPE_COORDINATE.get(key), shape_bounds=_SHAPE_BOUNDS.get(key),
-                     fluid=key in ("MX", "PL", "LOG"))
+def model_spec(model, fixed=None) -> ModelSpec:
+    """The :class:`ModelSpec` of a model name (case-insensitive), from its registry entry.
+
+    Parameters
+    ----------
+    model : str or ModelSpec
+        A registered model with master curves; a ModelSpec is returned as it is (with
+        ``fixed`` merged in when given).
+    fixed : dict, optional
+        Values of the model's fixed parameters (e.g. ``{"q": 0.5}`` for FZ), checked against
+        their admissible ranges; a model without fixed parameters refuses any.
+    """
+    if isinstance(model, ModelSpec):
+        if not fixed:
+            return model
+        key, fixed = model.name, {**model.fixed_values, **dict(fixed)}
+    else:
+        key = str(model).strip().upper()
+        if key not in identifiable_models():
+            raise LabqcError(f"unknown model {model!r} for identification; allowed: "
+                             f"{', '.join(identifiable_models())}")
+    key = check_model(key)
+    info = model_info(key)
+    given = dict(fixed or {})
+    values = info.check_fixed(given) if (given or not info.fixed) else {}
+    return ModelSpec(name=key, modulus_key=info.modulus, shape_key=info.shape,
+                     coordinate=info.shape_coordinate, shape_bounds=info.shape_bounds,
+                     fluid=info.fluid, fixed=tuple(values.items()))

@@ -8,6 +8,10 @@
 * ``tau`` -- a characteristic time [s] (e.g. from a creep test where the data allow).
 * ``E_ref`` -- the model's reference modulus [Pa] (E, E0 or E_inf), e.g. from wave speed.
 
+Which of the first three applies to which model, and how it follows from the model's
+parameters, is the model's declaration (``ModelInfo.aux`` of the registry: a function of the
+reference modulus and the shape value); ``tau`` and ``E_ref`` apply to every model.
+
 Moduli, ratios and times are compared in logarithms (relative std), beta linearly.
 """
 
@@ -20,10 +24,11 @@ import numpy as np
 
 from labqc.errors import LabqcError
 from labqc.identify.models import ModelSpec
+from labqc.materials.registry import AUX_QUANTITIES, master_curve_models, model_info
 
 __all__ = ["Prior", "PRIOR_NAMES", "check_priors"]
 
-PRIOR_NAMES = ("Y_eq", "lambda_over_E0", "beta", "tau", "E_ref")
+PRIOR_NAMES = (*AUX_QUANTITIES, "tau", "E_ref")
 _UNITS = {"Y_eq": "Pa", "lambda_over_E0": "1/Pa", "beta": "-", "tau": "s", "E_ref": "Pa"}
 
 
@@ -83,14 +88,10 @@ class Prior:
             return E
         if self.name == "tau":
             return tau
-        if self.name == "Y_eq":
-            f = 1.0 / (1.0 - nu * nu)
-            if spec.name == "SRKV":
-                return E * f
-            return (1.0 - shape) * E * f  # SLS
-        if self.name == "lambda_over_E0":
-            return shape / E
-        return shape  # beta
+        g = np.asarray(_aux_function(spec, self.name)(E, shape), float) * np.ones_like(E)
+        if self.name == "Y_eq":  # the declaration gives E_eq; the prior is E_eq/(1 - nu²)
+            return g * (1.0 / (1.0 - nu * nu))
+        return g
 
     def residual(self, spec: ModelSpec, Q, nu: float) -> np.ndarray:
         """Normalised residual (quantity − value)/std (in logs for positive quantities)."""
@@ -114,15 +115,36 @@ def check_priors(spec: ModelSpec, priors) -> tuple[Prior, ...]:
         if p.name in seen:
             raise LabqcError(f"auxiliary quantity {p.name} given twice")
         seen.add(p.name)
-        if p.name == "Y_eq" and spec.name not in ("SRKV", "SLS"):
-            raise LabqcError(
-                f"Y from a relaxation plateau is an equilibrium modulus, but {spec.name} is a "
-                "fluid whose relaxation modulus decays to zero (no plateau): "
-                + ("give lambda/E0 from a creep test instead (thesis §4.5.2)"
-                   if spec.name == "LOG" else "use SRKV or SLS, or give E_ref"))
-        if p.name == "lambda_over_E0" and spec.name != "LOG":
-            raise LabqcError(f"lambda/E0 is a parameter ratio of the LOG model; the "
-                             f"{spec.name} model has no lambda")
-        if p.name == "beta" and spec.name != "PL":
-            raise LabqcError(f"beta is the PL model's exponent; {spec.name} has none")
+        if p.name in AUX_QUANTITIES and p.name not in model_info(spec.name).aux:
+            raise LabqcError(_not_applicable(spec.name, p.name))
     return priors
+
+
+def models_with(name: str) -> tuple[str, ...]:
+    """The models with master curves that declare auxiliary quantity ``name``."""
+    return tuple(m for m in master_curve_models() if name in model_info(m).aux)
+
+
+def _aux_function(spec: ModelSpec, name: str):
+    f = model_info(spec.name).aux.get(name)
+    if f is None:
+        raise LabqcError(_not_applicable(spec.name, name))
+    return f
+
+
+def _not_applicable(model: str, name: str) -> str:
+    """Why auxiliary quantity ``name`` does not apply to ``model``, and what to give instead."""
+    info = model_info(model)
+    others = models_with(name)
+    advice = info.aux_advice or (f"use {' or '.join(others)}, or give E_ref" if others
+                                 else "give E_ref")
+    if name == "Y_eq":
+        if info.fluid:
+            return (f"Y from a relaxation plateau is an equilibrium modulus, but {model} is a "
+                    f"fluid whose relaxation modulus decays to zero (no plateau): {advice}")
+        return f"the {model} model declares no equilibrium modulus for Y: {advice}"
+    owner = " or ".join(others) or "no"
+    if name == "lambda_over_E0":
+        return (f"lambda/E0 is a parameter ratio of the {owner} model; the {model} model has "
+                "no lambda")
+    return f"{name} is the {owner} model's exponent; {model} has none"

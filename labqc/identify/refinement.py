@@ -203,6 +203,8 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     lib_id = start if hasattr(start, "parameters") and hasattr(start, "candidates") else None
     p0 = dict(start.parameters) if lib_id is not None else dict(start)
     p0.pop("nu", None)
+    # the model's fixed parameters (e.g. q of FZ) stay at the start's given values
+    spec = model_spec(spec, {f: p0[f] for f in spec.fixed_names if f in p0}).require_fixed()
     q0 = spec.q_from_params(p0)
     nq = q0.size
     offs = []

@@ -96,7 +96,7 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
              thresholds: VerificationThresholds | None = None,
              library_settings: LibrarySettings | None = None,
              refine_settings: RefineSettings | None = None,
-             verify_tol: float = 1e-3) -> Identification:
+             verify_tol: float = 1e-3, fixed=None) -> Identification:
     """Library identification, optional refinement and verification of measured impacts.
 
     Parameters
@@ -104,7 +104,7 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
     impacts : ImpactData or sequence of ImpactData
         (see :func:`impact_from_trace`); refinement and the trace-based verification
         metric need the traces attached.
-    model : str
+    model : str or ModelSpec
     setup : RigSetup
     priors : sequence of Prior
         (see :func:`aux_priors`).
@@ -114,8 +114,12 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
     verification : bool
         Re-simulate and compare (``Identification.verification``).
     thresholds : VerificationThresholds
+    fixed : dict, optional
+        Values of the model's fixed parameters (not identified: e.g. ``{"q": 0.5}`` for FZ);
+        required for such a model, refused for the others.
     """
     setup = setup or RigSetup()
+    model = model_spec(model, fixed)
     imps = [impacts] if isinstance(impacts, ImpactData) else list(impacts)
     if not imps:
         raise LabqcError("no impact to identify from")
@@ -222,7 +226,8 @@ def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] |
                     surface_position: float | None = None, fit_onset: bool = False,
                     features=("u_max", "t_u", "v_final"), library=None,
                     refine_traces: bool = False, verification: bool = True,
-                    thresholds: dict[str, float] | None = None) -> TracesIdentification:
+                    thresholds: dict[str, float] | None = None,
+                    fixed: dict[str, float] | None = None) -> TracesIdentification:
     """The whole ``labqc identify``: trace files -> rig -> analysis -> priors -> identify.
 
     Parameters
@@ -254,6 +259,9 @@ def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] |
         As :func:`identify`.
     thresholds : dict, optional
         Verification thresholds (``VerificationThresholds.from_dict``).
+    fixed : dict, optional
+        Values of the model's fixed parameters (e.g. ``{"q": 0.5}`` for FZ), as
+        :func:`identify`.
     """
     from labqc.identify.creep import identify_creep
     from labqc.identify.records import read_creep, read_relaxation
@@ -301,7 +309,7 @@ def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] |
     th = VerificationThresholds.from_dict(dict(thresholds)) if thresholds else None
     res = identify(list(impacts), model, setup, priors=priors, library=library,
                    refine_traces=refine_traces, verification=verification, thresholds=th,
-                   library_settings=LibrarySettings(features=tuple(features)))
+                   library_settings=LibrarySettings(features=tuple(features)), fixed=fixed)
     return TracesIdentification(identification=res, setup=setup, rig=rig_obj,
                                 rig_source=rig_source, impacts=impacts, relaxation=rel,
                                 creep=cr, traces=tuple(names))
