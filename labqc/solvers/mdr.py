@@ -16,7 +16,8 @@ import time
 import numpy as np
 
 from labqc._version import __version__
-from labqc.errors import NoReboundError, SimulationError
+from labqc.errors import LabqcError, NoReboundError, SimulationError
+from labqc.materials.registry import model_info
 from labqc.solvers import _mdr_kernels as K
 from labqc.solvers.hertz import hertz_scales
 from labqc.solvers.types import Impactor, ImpactResult, Specimen
@@ -72,25 +73,34 @@ def _profile(x: np.ndarray, R: float, shape: str) -> np.ndarray:
     return g
 
 
+def _kernel_id(kernel: str) -> int:
+    """The numba kernel constant ``JM_<kernel>`` of a registry kernel id (``ModelInfo.kernel``)."""
+    jm = getattr(K, f"JM_{kernel}", None)
+    if not isinstance(jm, int):
+        raise SimulationError(f"the half-space solver has no closed-form creep kernel "
+                              f"{kernel!r} (a model declares a kernel the solver lacks)")
+    return jm
+
+
 def _conv_model(material):
-    """(model id, parameters, Ji, lam) of the closed-form ∫J used by the convolution path."""
+    """(model id, parameters, Ji, lam) of the closed-form ∫J used by the convolution path.
+
+    The kernel is the model's registry declaration (``ModelInfo.kernel``), with parameters
+    (modulus, [shape], tau); a model without a kernel uses its Dirichlet series when that is
+    exact (Elastic, Prony), and cannot be simulated by convolution otherwise.
+    """
     name = material.name
     p = material.params
     empty = np.zeros(0)
-    if name == "MX":
-        return K.JM_MX, np.array([p["E"], p["tau"]]), empty, empty
-    if name == "SLS":
-        return K.JM_SLS, np.array([p["E0"], p["alpha"], p["tau"]]), empty, empty
-    if name == "PL":
-        return K.JM_PL, np.array([p["E0"], p["beta"], p["tau"]]), empty, empty
-    if name == "SRKV":
-        return K.JM_SRKV, np.array([p["E_inf"], p["gamma"], p["tau"]]), empty, empty
-    if name == "LOG":
-        return K.JM_LOG, np.array([p["E0"], p["lam"], p["tau"]]), empty, empty
-    # Elastic, Prony: their Dirichlet representation is exact
+    info = model_info(name)
+    if info.kernel is not None:
+        names = [n for n in (info.modulus, info.shape, "tau") if n is not None]
+        return _kernel_id(info.kernel), np.array([p[n] for n in names], float), empty, empty
     ser = material.dirichlet(1e-12, 1e12, rtol=1e-10)
     if not ser.exact:
-        raise SimulationError(f"no closed-form creep integral for model {name}")
+        raise LabqcError(f"model {name} has no closed-form creep integral for "
+                         "method='convolution'; simulate it with method='prony' (its "
+                         "Dirichlet series, the default fast path)")
     return (K.JM_SERIES, np.array([ser.J0, ser.inv_eta]), np.asarray(ser.J_i, float),
             np.asarray(ser.lam_i, float))
 
