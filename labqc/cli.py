@@ -204,6 +204,18 @@ def _print_shot(res, as_json: bool) -> None:
         typer.echo(f"figure     {res.quicklook}")
 
 
+def _refuse_existing(out: str, overwrite: bool) -> None:
+    """A recorded trace is never replaced by accident."""
+    from pathlib import Path
+
+    p = Path(out)
+    if p.is_dir():
+        raise ValueError(f"--out {out} is a folder; give the trace file to write (.h5)")
+    if p.exists() and not overwrite:
+        raise ValueError(f"{out} exists; a recorded trace is not replaced (choose another "
+                         "--out, or --overwrite to replace it)")
+
+
 def _sim_port_with_rig(port: str, rig: str) -> str:
     """A ``sim://`` port simulates the rig given by ``--rig`` (its impactor and specimen)
     unless the URL names its own ``calib`` file."""
@@ -226,6 +238,8 @@ def acquire_cmd(
         "--port", help="laser sensor port: /dev/ttyUSB0, sim://[laser]?OPTIONS, replay://FILE.h5")],
     rig: Annotated[str, typer.Option("--rig", help="rig calibration file (TOML)")],
     out: Annotated[str, typer.Option("--out", help="trace file to write (.h5)")],
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="replace an existing --out file (and its figure)")] = False,
     launcher: Annotated[str, typer.Option(
         help="launcher port; 'auto' pairs sim:// and replay:// ports")] = "auto",
     specimen: Annotated[str, typer.Option(help="specimen ID")] = "",
@@ -243,6 +257,7 @@ def acquire_cmd(
 
     settings = AcquisitionSettings(pretrigger_s=pretrigger, max_duration_s=timeout,
                                    post_rebound_s=post)
+    _refuse_existing(out, overwrite)
     port = _sim_port_with_rig(port, rig)
     show, done = _progress_printer(quiet or as_json)
     try:
@@ -261,6 +276,8 @@ def replay_cmd(
     speed: Annotated[str, typer.Option(help="1 (recorded pace), 2, ... or max")] = "max",
     out: Annotated[str | None, typer.Option(
         help="re-acquired trace file (default: TRACE.replay.h5)")] = None,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="replace an existing --out file (and its figure)")] = False,
     figure: Annotated[bool, typer.Option(help="save the quick-look figure (.png)")] = True,
     quiet: Annotated[bool, typer.Option(help="no progress display")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -289,6 +306,7 @@ def replay_cmd(
     dest = Path(out) if out else src.with_name(src.stem + ".replay.h5")
     if dest.resolve() == src:
         raise ValueError("--out must differ from the replayed file")
+    _refuse_existing(str(dest), overwrite)
     show, done = _progress_printer(quiet or as_json)
     try:
         res = acquire(f"replay://{src}?speed={speed}", rig, dest, settings=settings,
@@ -441,7 +459,10 @@ def library_info_cmd(
 @clean_errors
 def library_build_cmd(
     out: Annotated[str | None, typer.Option(
-        help="library file to write; default: the bundled file inside the package")] = None,
+        help="library file to write (required unless --overwrite-bundled)")] = None,
+    overwrite_bundled: Annotated[bool, typer.Option(
+        "--overwrite-bundled", help="write the bundled library file inside the installed "
+                                    "package (replacing it)")] = False,
     grid: Annotated[str, typer.Option(help="grid: default (the bundled one) or quick")] = "default",
     models: Annotated[str | None, typer.Option(
         help="comma-separated models to build, e.g. SRKV,LOG (default: all of the grid)")] = None,
@@ -466,6 +487,12 @@ def library_build_cmd(
     from labqc.library.builder import build_library
     from labqc.library.grid import grid_by_name
 
+    if out is None and not overwrite_bundled:
+        raise ValueError("give --out FILE for the library to write; the bundled library is "
+                         "part of the installed package and is replaced only with "
+                         "--overwrite-bundled")
+    if out is not None and overwrite_bundled:
+        raise ValueError("--out and --overwrite-bundled exclude each other")
     g = grid_by_name(grid)
     if models or kinds:
         g = g.select(models=models.split(",") if models else None,
