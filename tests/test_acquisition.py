@@ -254,3 +254,86 @@ def test_acquired_shot_analysed_gives_the_simulated_values(tmp_path):
     for key, rtol in (("V", 5e-3), ("u_max", 5e-3), ("t_u", 1e-2), ("v_final", 2e-2)):
         np.testing.assert_allclose(d[key], truth[key], rtol=rtol,
                                    err_msg=f"analysed {key} vs simulated (rtol {rtol})")
+
+
+class _TinySensor:
+    """Just what the converter asks of a driver: a 12-bit counter, counts of 1 mm, values
+    above 100 are errors, 101 says "before the measuring range"."""
+
+    counter_modulus = 1 << 12
+
+    @staticmethod
+    def is_error(c):
+        return np.asarray(c) > 100
+
+    @staticmethod
+    def counts_to_m(c):
+        return np.where(np.asarray(c) > 100, np.nan, np.asarray(c) * 1e-3)
+
+    @staticmethod
+    def out_of_range(c):
+        return -(np.asarray(c) == 101).astype(np.int8)
+
+
+def test_converter_unwraps_the_drivers_counter_and_finds_gaps_glitches_jumps():
+    """Known measurement numbers k, counters (c0 + k) mod 4096 wrapping in the first chunk:
+    lost samples, a glitch (dropped) and a jump (followed) against the truth."""
+    from drivers.sensor import Samples
+    from labqc.acquisition.convert import Converter
+
+    conv = Converter(_TinySensor(), load_rig(RIG), has_counter=True)
+    c0, mod = 4090, 1 << 12
+
+    def chunk(k, counters=None, counts=None):
+        k = np.asarray(k)
+        c = (c0 + k) % mod if counters is None else np.asarray(counters)
+        return conv.process(Samples(counts=np.full(k.size, 50, np.uint32) if counts is None
+                                    else np.asarray(counts, np.uint32),
+                                    counter=c.astype(np.uint32)))
+
+    k1 = np.array([k for k in range(20) if k not in (5, 6)])
+    b1 = chunk(k1)
+    np.testing.assert_array_equal(b1["seq"], c0 + k1)
+    assert conv.lost == 2
+    k2 = np.arange(20, 30)
+    c2 = list((c0 + k2[:5]) % mod) + [(c0 + 24 + 2000) % mod] + list((c0 + k2[5:]) % mod)
+    b2 = chunk(np.arange(11), counters=c2)
+    np.testing.assert_array_equal(b2["seq"], c0 + k2, err_msg="glitch dropped")
+    k3 = np.arange(30, 40)
+    c3 = np.where(k3 < 35, (c0 + k3) % mod, (c0 + k3 + 3000) % mod)
+    b3 = chunk(k3, counters=c3)
+    np.testing.assert_array_equal(b3["seq"], np.where(k3 < 35, c0 + k3, c0 + k3 + 3000))
+    assert conv.lost == 2, "a jump is not a gap"
+    kinds = [f[1] for f in conv.faults]
+    assert kinds == ["lost", "glitch", "counter"]
+    b4 = chunk([40, 41, 42], counters=(c0 + np.array([40, 41, 42]) + 3000) % mod,
+               counts=[50, 150, 101])
+    np.testing.assert_array_equal(b4["valid"], [True, False, False])
+    np.testing.assert_array_equal(b4["back"], [False, False, True])
+    assert b4["position"][0] == 0.05 and np.all(np.isnan(b4["position"][1:]))
+    assert b4["timestamp"] is None and b4["counter"].dtype == np.uint32
+
+
+def test_stop_rule_uses_the_out_of_range_flag_and_ignores_chunking():
+    """Forward 12 mm, then the sled runs back during a dropout and the sensor says "before the
+    range" at t = 50 ms: the rebound is there, the last sample kept is floor((50 + 20) ms ·
+    rate); the answer is the same for any chunk size."""
+    from labqc.acquisition.stop import StopRule
+
+    rate = 1000.0
+    t = np.arange(200) / rate
+    x = np.minimum(t, 0.012)  # 1 m/s forward, stops at 12 mm
+    valid = t < 0.03
+    back = t >= 0.05
+    settings = AcquisitionSettings(post_rebound_s=0.02, max_duration_s=1.0)
+    for size in (1, 7, 200):
+        rule = StopRule(0.0, settings)
+        for i in range(0, t.size, size):
+            sl = slice(i, i + size)
+            cut = rule.cut(t[sl], x[sl], valid[sl], back[sl], rate)
+            if cut is not None:
+                break
+        assert rule.t_rebound == 0.05 and rule.reason == "rebound settled"
+        assert i + cut - 1 == 70, f"last kept sample (chunks of {size})"
+    rule = StopRule(0.0, settings)
+    assert rule.cut(t, x, valid, np.zeros(t.size, bool), rate) is None, "no rebound: go on"
