@@ -15,6 +15,9 @@ from drivers.optoncdt.codec import RAW_MAX, StreamDecoder, counts_to_m, m_to_cou
 from drivers.optoncdt.ild1420 import ILD1420
 from drivers.sim.physics import RigPhysics, Trajectory, hertz_contact
 from drivers.sim.rig import SimConfig
+from labqc.rig import reference_rig
+
+REF = reference_rig().impactor  # the reference rig's sled: M [kg], R [m], friction [N], V [m/s]
 
 ELASTIC = (("E", 165e3),)
 
@@ -22,7 +25,7 @@ ELASTIC = (("E", 165e3),)
 # ------------------------------------------------------------------------------ physics
 
 def test_hertz_contact_matches_closed_form_without_friction():
-    p = RigPhysics(M=6.28, R=0.025, friction=0.0, V=0.285, foam="ELASTIC", foam_params=ELASTIC)
+    p = RigPhysics(M=REF.M, R=REF.R, friction=0.0, V=REF.V, foam="ELASTIC", foam_params=ELASTIC)
     c = hertz_contact(p)
     Y = 165e3
     u_el = (15 / 16) ** 0.4 * p.R**-0.2 * p.M**0.4 * p.V**0.8 * Y**-0.4
@@ -34,7 +37,8 @@ def test_hertz_contact_matches_closed_form_without_friction():
 
 
 def test_hertz_contact_with_friction_balances_energy():
-    p = RigPhysics(friction=0.42076, foam="ELASTIC", foam_params=ELASTIC)
+    p = RigPhysics(friction=REF.friction, foam="ELASTIC", foam_params=ELASTIC)
+    assert p.friction > 0
     c = hertz_contact(p)
     lost = 0.5 * p.M * (p.V**2 - c.v_final**2)
     np.testing.assert_allclose(lost, p.friction * 2 * c.u_max, rtol=1e-6,
@@ -43,14 +47,14 @@ def test_hertz_contact_with_friction_balances_energy():
 
 def test_trajectory_pieces_join_and_hit_at_V():
     c = hertz_contact(RigPhysics(foam="ELASTIC", foam_params=ELASTIC))
-    tr = Trajectory(c, V=0.285, M=6.28, friction=0.42076, x_rest=0.002, x_surface=0.03)
+    tr = Trajectory(c, V=REF.V, M=REF.M, friction=REF.friction, x_rest=0.002, x_surface=0.03)
     eps = 1e-9
     for tb in (tr.latency, tr.t_launch_end, tr.t_contact_start, tr.t_separation):
         a, b = tr.position([tb - eps, tb + eps])
         assert abs(a - b) < 1e-9, f"position jumps at t={tb}"
     h = 1e-7
     v = (tr.position([tr.t_contact_start])[0] - tr.position([tr.t_contact_start - h])[0]) / h
-    np.testing.assert_allclose(v, 0.285, rtol=1e-5, err_msg="impact velocity at the surface")
+    np.testing.assert_allclose(v, REF.V, rtol=1e-5, err_msg="impact velocity at the surface")
     np.testing.assert_allclose(tr.position([tr.t_contact_start])[0], 0.03, atol=1e-12)
     assert tr.position([0.0, tr.latency])[0] == 0.002
     x_end = tr.position([tr.t_separation + 10.0])[0]
