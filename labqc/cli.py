@@ -63,6 +63,22 @@ def clean_errors(func):
     return wrapper
 
 
+def check_numbers(**limits) -> None:
+    """Validate CLI numbers before any work: ``name=(value, lo, hi, unit[, lo_closed])``;
+    value None is allowed (option not given); else finite and lo < value <= hi (lo <= value
+    with ``lo_closed``), or one clear message naming the option and the allowed range."""
+    for name, (value, lo, hi, unit, *closed) in limits.items():
+        if value is None:
+            continue
+        lo_closed = bool(closed and closed[0])
+        flag = "--" + name.replace("_", "-")
+        u = f" {unit}" if unit else ""
+        ok_lo = value >= lo if lo_closed else value > lo
+        if not (math.isfinite(value) and ok_lo and value <= hi):
+            raise ValueError(f"{flag} must be a finite number in {'[' if lo_closed else '('}"
+                             f"{lo:g}, {hi:g}]{u}, got {value:g}")
+
+
 def parse_params(items: list[str] | None) -> dict[str, float]:
     """Parse ``KEY=VALUE`` strings into floats, with a clear message on malformed input."""
     out: dict[str, float] = {}
@@ -358,6 +374,9 @@ def analyse_cmd(
     from labqc.signal import AnalysisSettings, RigParams, analyse_impact
     from labqc.signal.kinematics import CONTRACT_KEYS, apply_sensor_calibration
 
+    check_numbers(M=(M, 0.0, 1000.0, "kg"), R=(R, 0.0, 1.0, "m"))
+    if surface is not None and not math.isfinite(surface):
+        raise ValueError(f"--surface must be a finite position [m], got {surface:g}")
     path = Path(trace)
     csv_opts = {k: v for k, v in (("time_unit", time_unit), ("position_unit", position_unit))
                 if v is not None}
@@ -391,6 +410,9 @@ def analyse_cmd(
     res = analyse_impact(tr, params, settings, M=M, R=R)
     summary = res.summary()
     summary["trace"] = str(path)
+    notes = _impactor_notes(tr.meta, M if M is not None else params.M,
+                            R if R is not None else params.R)
+    summary["warnings"] = list(summary.get("warnings", [])) + notes
     if as_json:
         typer.echo(json.dumps(to_jsonable(summary)))
         return
@@ -411,8 +433,15 @@ def analyse_cmd(
                f"({1e3 * summary['smoothing']['window_s']:.3g} ms), order {res.order}, "
                f"{'automatic (' + res.window_rule + ')' if res.window_auto else 'user'}")
     typer.echo(f"{'onset':<13} {res.onset_method}, surface at {res.surface_position:.6g} m")
-    for note in res.warnings:
+    for note in (*res.warnings, *notes):
         typer.echo(f"warning: {note}")
+
+
+def _impactor_notes(meta, M, R) -> list[str]:
+    """Where the analysis' M and R differ from the impactor a simulated trace was made with."""
+    from labqc.identify.conditions import impactor_warnings
+
+    return impactor_warnings(meta, M=M, R=R, what="the analysis")
 
 
 library_app = typer.Typer(
@@ -704,6 +733,9 @@ def identify_cmd(
 ) -> None:
     """Identify a creep law from impact traces (library, optional refinement, verification)."""
     from labqc.identify.workflow import identify_traces, report_lines
+
+    check_numbers(R=(R, 0.0, 1.0, "m"), M=(M, 0.0, 1000.0, "kg"), Y=(Y, 1.0, 1e12, "Pa"),
+                  Y_std=(Y_std, 0.0, 1e12, "Pa"), friction=(friction, 0.0, 1000.0, "N", True))
 
     out = identify_traces(
         traces, model, rig=rig,

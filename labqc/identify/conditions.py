@@ -298,11 +298,7 @@ def condition_warnings(setup: RigSetup, meta: dict | None, what: str = "identifi
         if imp.get("shape") and imp["shape"] != setup.shape:
             out.append(f"the trace was simulated with a {imp['shape']} impactor; {what} "
                        f"assumes a {setup.shape} (--shape {imp['shape']})")
-        for key, unit, name in (("M", "kg", "mass"), ("R", "m", "radius")):
-            if key in imp and _rel_differs(imp[key], getattr(setup, key), 1e-4):
-                out.append(f"the trace was simulated with an impactor {name} {key} = "
-                           f"{float(imp[key]):.6g} {unit}; {what} assumes "
-                           f"{getattr(setup, key):.6g} {unit}")
+        out.extend(impactor_warnings(meta, M=setup.M, R=setup.R, what=what))
     cal = meta.get("calibration")
     if isinstance(cal, dict) and cal.get("rig_toml") and not isinstance(sim, dict):
         # a recorded (not simulated) trace: its stored rig file is the best account of it
@@ -318,4 +314,20 @@ def condition_warnings(setup: RigSetup, meta: dict | None, what: str = "identifi
                     or _rel_differs(spec.radius, mine.radius)):
                 out.append(f"the rig file stored in the trace describes a {spec.describe()}; "
                            f"{what} assumes a {mine.describe()}")
+    return out
+
+
+def impactor_warnings(meta: dict | None, *, M: float | None, R: float | None,
+                      what: str = "identification") -> list[str]:
+    """Where the assumed sled mass ``M`` [kg] or impactor radius ``R`` [m] differ (by more
+    than 1e-4) from those a simulated trace (``/simulation``) was made with."""
+    sim = (meta or {}).get("simulation")
+    imp = sim.get("impactor") if isinstance(sim, dict) else None
+    if not isinstance(imp, dict):
+        return []
+    out = []
+    for key, unit, name, mine in (("M", "kg", "mass", M), ("R", "m", "radius", R)):
+        if mine is not None and key in imp and _rel_differs(imp[key], mine, 1e-4):
+            out.append(f"the trace was simulated with an impactor {name} {key} = "
+                       f"{float(imp[key]):.6g} {unit}; {what} assumes {float(mine):.6g} {unit}")
     return out

@@ -27,3 +27,25 @@ def test_utf8_bom_csv_from_a_spreadsheet_is_read(tmp_path):
     np.testing.assert_array_equal(a.x, b.x)
     res = runner.invoke(app, ["analyse", str(bom), "--rig", "calibration/rig-reference.toml"])
     assert res.exit_code == 0, res.output
+
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize("opt, value, needle", [
+    ("--M", "-1", "--M must be a finite number in (0, 1000] kg, got -1"),
+    ("--M", "0", "--M must be a finite number in (0, 1000] kg, got 0"),
+    ("--M", "nan", "--M must be a finite number in (0, 1000] kg, got nan"),
+    ("--R", "-1", "--R must be a finite number in (0, 1] m, got -1"),
+])
+def test_analyse_refuses_unphysical_rig_numbers(tmp_path, opt, value, needle):
+    path = _csv(tmp_path)
+    res = runner.invoke(app, ["analyse", str(path), opt, value])
+    assert res.exit_code == 1 and needle in res.output, res.output
+    assert "Traceback" not in res.output
+
+
+def test_identify_refuses_unphysical_numbers_before_work(tmp_path):
+    path = _csv(tmp_path)
+    res = runner.invoke(app, ["identify", str(path), "--model", "SRKV", "--Y", "1e300"])
+    assert res.exit_code == 1 and "--Y must be a finite number in (1, 1e+12] Pa" in res.output
