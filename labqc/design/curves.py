@@ -26,15 +26,13 @@ import numpy as np
 from labqc._version import __version__
 from labqc.errors import LabqcError, NoReboundError, SimulationError
 from labqc.library.groups import (
-    MODELS,
     REFERENCE_RIG,
-    SHAPE_KEYS,
-    SHAPE_RANGES,
     check_model,
     elastic_scales,
     material_for,
     thickness_for_chi,
 )
+from labqc.materials.registry import model_info
 
 __all__ = [
     "SOURCES",
@@ -47,6 +45,7 @@ __all__ = [
     "master_curves",
     "objectives_from_responses",
     "check_shape",
+    "check_fixed",
 ]
 
 #: Where the curves come from: the library if it has them (auto), only the library, or only
@@ -60,28 +59,34 @@ _BASES = ("bonded", "frictionless")
 
 
 def check_shape(model: str, shape) -> float | None:
-    """Validate the shape parameter of ``model`` (None for MX), naming what is allowed."""
+    """Validate the shape parameter of ``model`` (None for MX), naming what is allowed (the
+    admissible range of its registry declaration, ``Param.range_text``)."""
     model = check_model(model)
-    key = SHAPE_KEYS[model]
-    if key is None:
+    info = model_info(model)
+    p = info.shape_param
+    if p is None:
         if shape is not None:
-            raise LabqcError("MX (Maxwell) has no shape parameter; omit --shape/shape")
+            raise LabqcError(f"{model} ({info.title}) has no shape parameter; omit "
+                             "--shape/shape")
         return None
     if shape is None:
-        rng = SHAPE_RANGES[model]
-        raise LabqcError(f"model {model} needs its shape parameter {key} (range {rng[0]:g} .. "
-                         f"{rng[1]:g}); give --shape/shape")
+        raise LabqcError(f"model {model} needs its shape parameter {p.name} (range "
+                         f"{p.range_text()}); give --shape/shape")
     try:
         s = float(shape)
     except (TypeError, ValueError):
-        raise LabqcError(f"shape parameter {key} must be a number, got {shape!r}") from None
-    lo, hi = SHAPE_RANGES[model]
-    ok = {"SLS": lo < s < hi, "PL": lo < s <= hi, "SRKV": lo <= s < hi, "LOG": lo < s < hi}
-    if not (math.isfinite(s) and ok[model]):
-        brackets = {"SLS": "(0, 1)", "PL": "(0, 1]", "SRKV": "[0, 1)", "LOG": "(0, inf)"}
-        raise LabqcError(f"{model} shape parameter {key} must lie in {brackets[model]}, "
+        raise LabqcError(f"shape parameter {p.name} must be a number, got {shape!r}") from None
+    if not p.admits(s):
+        raise LabqcError(f"{model} shape parameter {p.name} must lie in {p.range_text()}, "
                          f"got {shape!r}")
     return s
+
+
+def check_fixed(model: str, fixed) -> dict[str, float]:
+    """Validate the fixed parameters of ``model`` (e.g. q of FZ): all of them, in range;
+    {} for a model without any (which refuses them)."""
+    info = model_info(check_model(model))
+    return info.check_fixed(fixed) if (fixed or info.fixed) else {}
 
 
 def objectives_from_responses(Pi_u, Pi_a) -> np.ndarray:
@@ -116,7 +121,7 @@ def _limit(ratio: float) -> dict[str, float]:
     return {"Pi_u": pu, "Pi_a": pa, "Pi_rest": 1.0, "f_u": 1.0 - 1.0 / pu, "f_a": pa - 1.0}
 
 
-def elastic_limits(model: str, shape=None) -> ElasticLimits:
+def elastic_limits(model: str, shape=None, fixed=None) -> ElasticLimits:
     """Elastic limits of the half-space master curves of ``model`` (see :class:`ElasticLimits`).
 
     The moduli come from the material's creep compliance: E_inst = 1/J(0+),
@@ -127,7 +132,7 @@ def elastic_limits(model: str, shape=None) -> ElasticLimits:
     model = check_model(model)
     s = check_shape(model, shape)
     m = material_for(model, s, 1.0, R=REFERENCE_RIG["R"], M=REFERENCE_RIG["M"],
-                     V=REFERENCE_RIG["V"], E_ref=1.0)
+                     V=REFERENCE_RIG["V"], E_ref=1.0, fixed=check_fixed(model, fixed))
     inst = 1.0 / float(m.J0)
     if m.is_fluid:
         relaxed = 0.0
@@ -150,9 +155,11 @@ class MasterCurves:
     nodes: np.ndarray | None = None
 
     def __init__(self, model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
-                 base: str = "bonded"):
+                 base: str = "bonded", fixed=None):
         self.model = check_model(model)
         self.shape = check_shape(self.model, shape)
+        #: Values of the model's fixed parameters (e.g. ``{"q": 0.5}`` for FZ; {} for most).
+        self.fixed = check_fixed(self.model, fixed)
         try:
             chi = float(chi)
             nu = float(nu)
@@ -203,8 +210,9 @@ class MasterCurves:
         raise NotImplementedError
 
     def describe(self) -> str:
-        key = SHAPE_KEYS[self.model]
+        key = model_info(self.model).shape
         s = f"{self.model}" + (f" {key}={self.shape:g}" if key else "")
+        s += "".join(f" {k}={v:g}" for k, v in self.fixed.items())
         if self.is_halfspace:
             return s + ", half-space"
         return s + f", chi={self.chi:g}, nu={self.nu:g}, {self.base} base"
@@ -229,8 +237,9 @@ class SimulatedCurves(MasterCurves):
     fallback_reason: str | None = None
 
     def __init__(self, model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
-                 base: str = "bonded", tol: float = 1e-4, rig: dict[str, float] | None = None):
-        super().__init__(model, shape, chi=chi, nu=nu, base=base)
+                 base: str = "bonded", tol: float = 1e-4, rig: dict[str, float] | None = None,
+                 fixed=None):
+        super().__init__(model, shape, chi=chi, nu=nu, base=base, fixed=fixed)
         if not (isinstance(tol, (int, float)) and 1e-7 <= tol <= 0.1):
             raise LabqcError(f"solver tol must lie in [1e-7, 0.1], got {tol!r}")
         self.tol = float(tol)
@@ -253,7 +262,7 @@ class SimulatedCurves(MasterCurves):
 
         r = self.rig
         mat = material_for(self.model, self.shape, x, R=r["R"], M=r["M"], V=r["V"],
-                           E_ref=r["E_ref"], nu=self.nu)
+                           E_ref=r["E_ref"], nu=self.nu, fixed=self.fixed)
         spec = Specimen(thickness=self._thickness, base=self.base)
         try:
             res = simulate(mat, Impactor(R=r["R"], M=r["M"], V=r["V"]), spec, tol=tol)
@@ -306,15 +315,16 @@ class LibraryCurves(MasterCurves):
     source = "library"
 
     def __init__(self, library, model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
-                 base: str = "bonded"):
-        super().__init__(model, shape, chi=chi, nu=nu, base=base)
+                 base: str = "bonded", fixed=None):
+        super().__init__(model, shape, chi=chi, nu=nu, base=base, fixed=fixed)
         self.library = library
         ranges = library.ranges(self.model, chi=self.chi, base=self.base)
-        for name, value in (("shape", self.shape), ("chi", self.chi), ("nu", self.nu)):
+        for name, value in (("shape", self.shape), ("chi", self.chi), ("nu", self.nu),
+                            *self.fixed.items()):
             if name in ranges and value is not None:
                 lo, hi = ranges[name]
                 if not (lo * (1 - 1e-9) - 1e-12 <= value <= hi * (1 + 1e-9) + 1e-12):
-                    label = SHAPE_KEYS[self.model] if name == "shape" else name
+                    label = model_info(self.model).shape if name == "shape" else name
                     raise LabqcError(f"{self.model}: {label} = {value:g} is outside the "
                                      f"library's range [{lo:g}, {hi:g}]")
         self.domain = tuple(float(v) for v in ranges["Pi_tau_theta"])
@@ -327,7 +337,8 @@ class LibraryCurves(MasterCurves):
         solver failed at a neighbouring node) raises instead of passing for "no rebound"."""
         x = float(Pi_tau_theta)
         r = self.library.lookup(self.model, shape=self.shape, Pi_tau_theta=np.array([x]),
-                                chi=self.chi, nu=self.nu, base=self.base)
+                                chi=self.chi, nu=self.nu, base=self.base,
+                                fixed=self.fixed or None)
         self.n_evaluations += 1
         if np.isfinite(np.asarray(r["Pi_u"], dtype=float).reshape(-1)[0]):
             return True
@@ -339,7 +350,7 @@ class LibraryCurves(MasterCurves):
 
     def _responses(self, x):
         r = self.library.lookup(self.model, shape=self.shape, Pi_tau_theta=x, chi=self.chi,
-                                nu=self.nu, base=self.base)
+                                nu=self.nu, base=self.base, fixed=self.fixed or None)
         return {k: np.asarray(r[k], dtype=float).reshape(-1) for k in ("Pi_u", "Pi_a", "Pi_rest")}
 
     @property
@@ -355,14 +366,16 @@ class LibraryCurves(MasterCurves):
 
 def master_curves(model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
                   base: str = "bonded", source: str = "auto", library=None,
-                  tol: float = 1e-4) -> MasterCurves:
+                  tol: float = 1e-4, fixed=None) -> MasterCurves:
     """The master curves for a design, from the library or by direct simulation.
 
     Parameters
     ----------
-    model : {"MX", "SLS", "PL", "SRKV", "LOG"}
+    model : str
+        A model with master curves (MX, SLS, PL, SRKV, LOG, ...: the registry's).
     shape : float, optional
-        alpha (SLS), beta (PL), gamma (SRKV), lam (LOG); none for MX.
+        The model's shape parameter: alpha (SLS), beta (PL), gamma (SRKV), lam (LOG); none
+        for MX.
     chi, nu, base
         Finite specimen: chi = sqrt(R*u_el)/H (0: half-space), Poisson ratio, base condition.
     source : {"auto", "library", "simulate"}
@@ -373,17 +386,19 @@ def master_curves(model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
         Default: the bundled library.
     tol : float
         Solver tolerance of direct simulation.
+    fixed : dict, optional
+        Values of the model's fixed parameters (e.g. ``{"q": 0.5}`` for FZ).
     """
     model = check_model(model)
     if source not in SOURCES:
         raise LabqcError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
     if source == "simulate":
-        return SimulatedCurves(model, shape, chi=chi, nu=nu, base=base, tol=tol)
+        return SimulatedCurves(model, shape, chi=chi, nu=nu, base=base, tol=tol, fixed=fixed)
     try:
         from labqc.library import load_library
 
         lib = library if hasattr(library, "lookup") else load_library(library)
-        curves = LibraryCurves(lib, model, shape, chi=chi, nu=nu, base=base)
+        curves = LibraryCurves(lib, model, shape, chi=chi, nu=nu, base=base, fixed=fixed)
     except (LabqcError, ImportError, OSError) as exc:
         if source == "library":
             raise
@@ -392,9 +407,8 @@ def master_curves(model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
             raise LabqcError(f"no finite-specimen master curves for {model} in the library "
                              f"({reason}); use source 'simulate' (--source simulate: the FE "
                              f"solver, about a second per point)") from None
-        curves = SimulatedCurves(model, shape, chi=chi, nu=nu, base=base, tol=tol)
+        curves = SimulatedCurves(model, shape, chi=chi, nu=nu, base=base, tol=tol,
+                                 fixed=fixed)
         curves.fallback_reason = reason
     return curves
 
-
-assert set(SHAPE_KEYS) == set(MODELS)

@@ -11,6 +11,7 @@ import numpy as np
 
 from labqc.design.protector import SWEEP_W_U, ProtectorDesign
 from labqc.errors import LabqcError
+from labqc.materials.registry import model_info
 
 __all__ = ["plot_design", "check_plot_path", "PLOT_SUFFIXES"]
 
@@ -167,8 +168,8 @@ def plot_design(design: ProtectorDesign, path) -> Path:
 
 
 def _shape_label(design: ProtectorDesign) -> str:
-    from labqc.library.groups import SHAPE_KEYS
-
-    names = {"alpha": "α", "beta": "β", "gamma": "γ", "lam": "λ"}
-    key = SHAPE_KEYS[design.model]
-    return f"{names.get(key, key)} = {design.shape:g}"
+    """The shape parameter (and fixed parameters) with their registry symbols."""
+    info = model_info(design.model)
+    parts = [f"{info.shape_param.label} = {design.shape:g}"]
+    parts += [f"{info.param(k).label} = {v:g}" for k, v in design.fixed.items()]
+    return ", ".join(parts)

@@ -30,15 +30,8 @@ from labqc._version import __version__
 from labqc.design.curves import MasterCurves, elastic_limits, master_curves
 from labqc.design.pareto import MultiObjectiveProblem, ParetoFront, check_weights, minimise
 from labqc.errors import LabqcError
-from labqc.library.groups import (
-    MODULUS_KEYS,
-    SCALING_MODULUS,
-    SHAPE_KEYS,
-    ElasticScales,
-    check_model,
-    chi_el,
-    elastic_scales,
-)
+from labqc.library.groups import ElasticScales, check_model, chi_el, elastic_scales
+from labqc.materials.registry import model_info
 
 __all__ = [
     "CRITERIA",
@@ -164,6 +157,8 @@ class ProtectorDesign:
         "library" or "simulation".
     provenance : dict
         labqc version, curve provenance (library file or solver settings), search settings.
+    fixed : dict
+        Values of the model's fixed parameters (e.g. ``{"q": 0.5}`` for FZ; {} for most).
     """
 
     model: str
@@ -186,15 +181,16 @@ class ProtectorDesign:
     impact: dict[str, Any]
     source: str
     provenance: dict[str, Any] = field(default_factory=dict)
+    fixed: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """The design as a JSON-able dict (CONTRACT.md: ``optimum`` per criterion)."""
-        key = SHAPE_KEYS[self.model]
+        info = model_info(self.model)
         out: dict[str, Any] = {
             "model": self.model,
             "shape": self.shape,
-            "shape_key": key,
-            "scaling_modulus": SCALING_MODULUS[self.model],
+            "shape_key": info.shape,
+            "scaling_modulus": info.modulus_doc,
             "specimen": {"chi": self.chi, "nu": self.nu,
                          "base": None if self.chi == 0 else self.base,
                          "halfspace": self.chi == 0},
@@ -214,6 +210,8 @@ class ProtectorDesign:
             sc = self.scales
             out["impact"] = {**self.impact, "u_el": sc.u_el, "a_el": sc.a_el,
                              "theta": sc.theta, "Y": sc.Y}
+        if self.fixed:
+            out["fixed"] = dict(self.fixed)
         return out
 
 
@@ -326,7 +324,7 @@ def _check_impact(R, M, V, E) -> bool:
 def _ideal_point(rule: str, curves: MasterCurves, problem_domain_ideal: np.ndarray):
     if rule == "domain":
         return problem_domain_ideal
-    lim = elastic_limits(curves.model, curves.shape)
+    lim = elastic_limits(curves.model, curves.shape, curves.fixed)
     at_limits = np.array([min(lim.zero["f_u"], lim.inf["f_u"]),
                           min(lim.zero["f_a"], lim.inf["f_a"])])
     return np.minimum(at_limits, problem_domain_ideal)
@@ -338,15 +336,17 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
                      chi: float | None = None, base: str = "bonded", source: str = "auto",
                      library=None, pi_range: tuple[float, float] | None = None,
                      ideal: str | tuple[float, float] = "auto", normalisation: str = "none",
-                     per_decade: int | None = None, tol: float = 1e-4) -> ProtectorDesign:
+                     per_decade: int | None = None, tol: float = 1e-4,
+                     fixed=None) -> ProtectorDesign:
     """Optimal Pi_tau_theta (and tau) of a protector material, per criterion.
 
     Parameters
     ----------
-    model : {"MX", "SLS", "PL", "SRKV", "LOG"}
-        Rheological model.
+    model : str
+        Rheological model with master curves (MX, SLS, PL, SRKV, LOG, ...: the registry's).
     shape : float, optional
-        alpha (SLS), beta (PL), gamma (SRKV), lam (LOG); none for MX.
+        The model's shape parameter: alpha (SLS), beta (PL), gamma (SRKV), lam (LOG); none
+        for MX.
     w_u, w_a : float
         Weights of penetration and deceleration, in [0, 1] with w_u + w_a = 1 (w_a defaults
         to 1 - w_u).
@@ -380,6 +380,9 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
         Grid density of the global search (default 24; 8 for finite-specimen simulation).
     tol : float
         Solver tolerance when the curves are simulated.
+    fixed : dict, optional
+        Values of the model's fixed parameters, which the curves need (e.g. ``{"q": 0.5}``
+        for FZ); refused for models without.
 
     Returns
     -------
@@ -434,7 +437,7 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
             raise LabqcError(f"ideal must be two finite numbers (f_u*, f_a*), got {ideal!r}")
 
     curves = master_curves(model, shape, chi=chi_v, nu=nu, base=base, source=source,
-                           library=library, tol=tol)
+                           library=library, tol=tol, fixed=fixed)
     lo, hi = curves.domain
     if pi_range is not None:
         try:
@@ -506,7 +509,7 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
     impact: dict[str, Any] = {}
     if dimensional:
         impact = {"R": float(R), "M": float(M), "V": float(V), "E": float(E),
-                  "modulus": MODULUS_KEYS[model], "nu": float(nu),
+                  "modulus": model_info(model).modulus, "nu": float(nu),
                   "thickness": math.inf if thickness is None else float(thickness)}
     prov = {"labqc": __version__, "source": curves.source, "curves": curves.provenance,
             "search": {"Pi_tau_theta": [lo_search, hi], "grid_nodes": n_grid,
@@ -517,5 +520,6 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
         w_a=w_a, ideal=(float(problem.ideal[0]), float(problem.ideal[1])), ideal_rule=rule,
         normalisation=normalisation, domain=(lo_search, hi), rebound_limit=limit,
         optimum=optimum, sweep=sweep, curves=curve_arrays, pareto=problem.pareto_front(),
-        scales=scales, impact=impact, source=curves.source, provenance=prov)
+        scales=scales, impact=impact, source=curves.source, provenance=prov,
+        fixed=dict(curves.fixed))
 

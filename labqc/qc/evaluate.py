@@ -293,7 +293,9 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
                        dict(ispec.verification) or None,
                        None if library is None else str(library)) for sid in todo]
             t0 = time.perf_counter()
-            outs = runner.map(identify_specimen, icalls, progress=stage("identification"),
+            ident = (functools.partial(identify_specimen, fixed=dict(ispec.fixed))
+                     if ispec.fixed else identify_specimen)
+            outs = runner.map(ident, icalls, progress=stage("identification"),
                               on_fail=_identification_failed, timeout=IDENTIFICATION_TIMEOUT_S)
             for sid, out in zip(todo, outs, strict=True):
                 ident_out[sid] = out

@@ -33,7 +33,8 @@ example)::
     restitution = { min = 0.40, max = 0.47, applies_to = "impact" }
 
     [identification]                    # optional; only if parameters are checked
-    model = "SRKV"                      # MX | SLS | PL | SRKV | LOG
+    model = "SRKV"                      # a model with master curves: MX | SLS | PL | SRKV |
+                                        #   LOG | ... (the model registry's)
     refine = false                      # optional; full-trace refinement (slow)
     verify = true                       # optional; re-simulation verification
     Y_Pa = 165e3                        # optional auxiliary data (priors): Y_Pa, Y_rel_std,
@@ -41,6 +42,8 @@ example)::
                                         #   beta, beta_std
     [identification.bands]
     gamma = { min = 0.96, max = 0.98 }  # constructor names of the model's parameters (SI)
+    [identification.fixed]              # only for a model with fixed parameters, which
+    # q = 0.5                           #   impacts do not determine (e.g. q of FZ): all of them
     [identification.verification]       # optional thresholds (labqc.identify.verify)
     err_u_max = 0.03
 
@@ -61,6 +64,7 @@ from typing import Any
 
 from labqc._toml import TomlTable
 from labqc.errors import LabqcError
+from labqc.materials.registry import master_curve_models, model_info
 from labqc.rig import PROFILES
 
 __all__ = [
@@ -94,14 +98,23 @@ MEASURED_QUANTITIES: dict[str, tuple[str, str]] = {
 #: Other names accepted in spec files for measured quantities.
 ALIASES = {"u_ve": "u_max", "a_ve": "a_max", "Pi_rest": "restitution", "e": "restitution"}
 
-#: Identifiable parameters per model (constructor names, CONTRACT.md) and their units.
-MODEL_PARAMETERS: dict[str, dict[str, str]] = {
-    "MX": {"E": "Pa", "tau": "s"},
-    "SLS": {"E0": "Pa", "alpha": "1", "tau": "s"},
-    "PL": {"E0": "Pa", "beta": "1", "tau": "s"},
-    "SRKV": {"E_inf": "Pa", "gamma": "1", "tau": "s"},
-    "LOG": {"E0": "Pa", "lam": "1", "tau": "s"},
-}
+
+
+def model_parameters(model: str) -> dict[str, str]:
+    """Identifiable parameters of ``model`` (constructor names, CONTRACT.md) and their units,
+    from the model registry (``ModelInfo.identified``, ``Param.unit``; ``"1"`` for
+    dimensionless)."""
+    info = model_info(model)
+    return {p: info.units[p] for p in info.identified}
+
+
+def __getattr__(name: str):
+    # MODEL_PARAMETERS: identifiable parameters and units of every model with master curves,
+    # from the registry at each access (models registered later included)
+    if name == "MODEL_PARAMETERS":
+        return {m: model_parameters(m) for m in master_curve_models()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 _APPLIES = ("specimen", "impact", "lot")
 _PRIOR_KEYS = {"Y_Pa", "Y_rel_std", "lambda_over_E0_per_Pa", "lambda_over_E0_rel_std",
@@ -228,7 +241,7 @@ class IdentificationSpec:
     Attributes
     ----------
     model : str
-        MX, SLS, PL, SRKV or LOG.
+        A model with master curves (MX, SLS, PL, SRKV, LOG, ...: the registry's).
     bands : tuple of Band
         Bands on identified parameters (may be empty: identification for the report only).
     refine : bool
@@ -240,6 +253,9 @@ class IdentificationSpec:
         ``lambda_over_E0_rel_std``, ``beta``, ``beta_std``.
     verification : dict
         Verification thresholds (names of :class:`labqc.identify.VerificationThresholds`).
+    fixed : dict
+        Given values of the model's fixed parameters (``[identification.fixed]``; e.g.
+        ``{"q": 0.5}`` for FZ), empty for models without.
     """
 
     model: str
@@ -248,15 +264,19 @@ class IdentificationSpec:
     verify: bool = True
     priors: dict[str, float] = field(default_factory=dict)
     verification: dict[str, float] = field(default_factory=dict)
+    fixed: dict[str, float] = field(default_factory=dict)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
-        return tuple(MODEL_PARAMETERS[self.model])
+        return tuple(model_parameters(self.model))
 
     def as_dict(self) -> dict[str, Any]:
-        return {"model": self.model, "refine": self.refine, "verify": self.verify,
-                "priors": dict(self.priors), "verification": dict(self.verification),
-                "bands": [b.as_dict() for b in self.bands]}
+        out = {"model": self.model, "refine": self.refine, "verify": self.verify,
+               "priors": dict(self.priors), "verification": dict(self.verification),
+               "bands": [b.as_dict() for b in self.bands]}
+        if self.fixed:
+            out["fixed"] = dict(self.fixed)
+        return out
 
 
 @dataclass(frozen=True)
@@ -425,9 +445,17 @@ def parse_spec(text: str, source: str = "<spec text>", sha256: str | None = None
     ident = None
     if "identification" in data:
         it = _Table(data["identification"], file, "identification",
-                    {"model", "refine", "verify", "bands", "verification"} | _PRIOR_KEYS)
-        model = it.string("model", choices=tuple(MODEL_PARAMETERS)).upper()
-        params = MODEL_PARAMETERS[model]
+                    {"model", "refine", "verify", "bands", "verification", "fixed"}
+                    | _PRIOR_KEYS)
+        model = it.string("model", choices=master_curve_models()).upper()
+        params = model_parameters(model)
+        info = model_info(model)
+        fixed: dict[str, float] = {}
+        if "fixed" in it.t or info.fixed:
+            ft = _Table(it.t.get("fixed", {}), file, "identification.fixed", set(info.fixed))
+            for p in info.fixed_params:
+                fixed[p.name] = ft.number(p.name, p.lo, p.hi, lo_open=not p.lo_closed,
+                                          hi_open=not p.hi_closed)
         bands: list[Band] = []
         if "bands" in it.t:
             bt = _Table(it.t["bands"], file, "identification.bands", set(params))
@@ -457,7 +485,7 @@ def parse_spec(text: str, source: str = "<spec text>", sha256: str | None = None
         ident = IdentificationSpec(model=model, bands=tuple(bands),
                                    refine=it.boolean("refine", False),
                                    verify=it.boolean("verify", True), priors=priors,
-                                   verification=verification)
+                                   verification=verification, fixed=fixed)
 
     if not measured and (ident is None or not ident.bands):
         raise LabqcError(f"{file}: the spec has no acceptance band; give [measured] bands "

@@ -172,7 +172,8 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
                       setup: dict[str, Any], auxiliary: dict[str, float] | None = None,
                       refine: bool = False, verify: bool = True,
                       thresholds: dict[str, float] | None = None, library: str | None = None,
-                      tol: float = 1e-3) -> dict[str, Any]:
+                      tol: float = 1e-3, fixed: dict[str, float] | None = None
+                      ) -> dict[str, Any]:
     """Identify one specimen from its impacts and re-simulate them (never raises).
 
     Parameters
@@ -191,6 +192,8 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
         Master-curve library file (default: the bundled one).
     tol : float
         Solver tolerance of the re-simulations.
+    fixed : dict, optional
+        Given values of the model's fixed parameters (the spec's ``[identification.fixed]``).
 
     Returns
     -------
@@ -213,7 +216,8 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
         imps = [ImpactData.from_kinematics(kin, tr, label=label) for label, tr, kin in impacts]
         th = VerificationThresholds.from_dict(thresholds) if thresholds else None
         idn = identify(imps, model, rs, priors=priors_from_spec(model, auxiliary), library=library,
-                       refine_traces=refine, verification=verify, thresholds=th, verify_tol=tol)
+                       refine_traces=refine, verification=verify, thresholds=th, verify_tol=tol,
+                       fixed=fixed)
         out["identification"] = idn
         mat = idn.material
         done = _verified_simulations(idn, len(imps)) if REUSE_VERIFICATION_SIMULATIONS else {}

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from labqc.qc.result import LotResult, SpecimenResult, display
-from labqc.qc.spec import MEASURED_QUANTITIES, MODEL_PARAMETERS
+from labqc.materials.registry import model_info, registered_models
+from labqc.qc.spec import MEASURED_QUANTITIES, model_parameters
 from labqc.report.layout import COLORS, Document
 
 __all__ = ["build_document", "MAIN_QUANTITIES"]
@@ -34,8 +35,10 @@ _CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17
 def _u(q: str, spec_model: str | None = None) -> str:
     if q in _UNITS:
         return _UNITS[q]
-    if spec_model and q in MODEL_PARAMETERS.get(spec_model, {}):
-        return MODEL_PARAMETERS[spec_model][q]
+    if spec_model and spec_model in registered_models():
+        units = model_info(spec_model).units  # identified and fixed parameters
+        if q in units:
+            return units[q]
     return ""
 
 
@@ -432,7 +435,8 @@ def _master_curve_page(doc: Document, r: LotResult) -> None:
     idn0 = ids[0].identification
     model = idn0.model
     curves = (idn0.provenance or {}).get("curves") or {}
-    shape_key = {"SLS": "alpha", "PL": "beta", "SRKV": "gamma", "LOG": "lam"}.get(model)
+    info = model_info(model)
+    shape_key = info.shape
     setup = r.setup or {}
     chi = float(idn0.pi.get("chi", 0.0) or 0.0)
     doc.text(f"{model} master curves Π_u = u_ve/u_el and Π_rest = v_final/V against "
@@ -468,8 +472,9 @@ def _master_curve_page(doc: Document, r: LotResult) -> None:
             col = _CYCLE[k % len(_CYCLE)]
             shape = idn.parameters.get(shape_key) if shape_key else None
             c_chi = float(idn.pi.get("chi", chi) or 0.0)
+            fixed = {f: idn.parameters[f] for f in info.fixed if f in idn.parameters}
             resp = lib.lookup(model, shape=shape, Pi_tau_theta=x, chi=c_chi,
-                              nu=setup.get("nu", 0.0), base=base)
+                              nu=setup.get("nu", 0.0), base=base, fixed=fixed or None)
             lab = f"{s.id}: {shape_key} = {shape:.4g}" if shape_key else s.id
             ax_u.semilogx(x, resp["Pi_u"], color=col, lw=1.2, label=lab)
             ax_r.semilogx(x, resp["Pi_rest"], color=col, lw=1.2, label=lab)
@@ -504,7 +509,7 @@ def _parameter_page(doc: Document, r: LotResult) -> None:
         return
     doc.new_page(f"Identified parameters ({ispec.model})")
     names = ispec.parameter_names
-    units = MODEL_PARAMETERS[ispec.model]
+    units = model_parameters(ispec.model)
     bands = {b.quantity: b for b in ispec.bands}
     rows, colors = [], []
     for s in r.specimens:
