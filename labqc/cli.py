@@ -79,6 +79,52 @@ def check_numbers(**limits) -> None:
                              f"{lo:g}, {hi:g}]{u}, got {value:g}")
 
 
+def _model_words() -> dict[str, str]:
+    """Model lists for help texts, from the model registry (imported only when a help text
+    is shown: importing the CLI stays light)."""
+    import labqc.materials  # noqa: F401  (registers the built-in models)
+    from labqc.identify.priors import models_with
+    from labqc.library.plots import plot_kinds
+    from labqc.materials.registry import master_curve_models, model_info, registered_models
+
+    mc = master_curve_models()
+    infos = [model_info(m) for m in mc]
+    moduli: dict[str, list[str]] = {}
+    for i in infos:
+        moduli.setdefault(i.modulus, []).append(i.key)
+    no_shape = [i.key for i in infos if i.shape is None]
+    fixed = [f"{f} ({i.key}: {i.param(f).doc or f} {i.param(f).range_text()})"
+             for i in infos for f in i.fixed]
+    return {
+        "models": ", ".join(mc),
+        "all_models": ", ".join(registered_models()),
+        "shapes": ", ".join(f"{i.shape} ({i.key})" for i in infos if i.shape)
+                  + (f"; none for {', '.join(no_shape)}" if no_shape else ""),
+        "moduli": ", ".join(f"{k} ({', '.join(v)})" for k, v in moduli.items()),
+        "Y_models": ", ".join(models_with("Y_eq")),
+        "lambda_models": ", ".join(models_with("lambda_over_E0")),
+        "beta_models": ", ".join(models_with("beta")),
+        "creep_models": " or ".join((*models_with("lambda_over_E0"), *models_with("beta"))),
+        "fixed": "; ".join(fixed) or "no registered model has one",
+        "charts": ", ".join(k for k in plot_kinds() if k.endswith("-chart")),
+    }
+
+
+class _ModelHelp(typer.core.TyperCommand):
+    """A command whose help texts name the registered models: ``{models}``, ``{shapes}``
+    ... (:func:`_model_words`) are filled in when the help is shown."""
+
+    def format_help(self, ctx, formatter):
+        words = _model_words()
+        for p in self.params:
+            text = getattr(p, "help", None)
+            if text and "{" in text:
+                for k, v in words.items():
+                    text = text.replace("{" + k + "}", v)
+                p.help = text
+        return super().format_help(ctx, formatter)
+
+
 def parse_params(items: list[str] | None) -> dict[str, float]:
     """Parse ``KEY=VALUE`` strings into floats, with a clear message on malformed input."""
     out: dict[str, float] = {}
@@ -94,10 +140,10 @@ def parse_params(items: list[str] | None) -> dict[str, float]:
     return out
 
 
-@app.command()
+@app.command(cls=_ModelHelp)
 @clean_errors
 def simulate(
-    model: Annotated[str, typer.Argument(help="MX, SLS, PL, SRKV, LOG or ELASTIC")],
+    model: Annotated[str, typer.Argument(help="material model: {all_models}")],
     param: Annotated[
         list[str] | None,
         typer.Option("--param", "-p", help="material parameter KEY=VALUE in SI units (repeat)"),
@@ -484,7 +530,7 @@ def library_info_cmd(
                    f"{e['Pi_rest']['median']:.1e}/{e['Pi_rest']['max']:.1e}")
 
 
-@library_app.command("build")
+@library_app.command("build", cls=_ModelHelp)
 @clean_errors
 def library_build_cmd(
     out: Annotated[str | None, typer.Option(
@@ -494,7 +540,8 @@ def library_build_cmd(
                                     "package (replacing it)")] = False,
     grid: Annotated[str, typer.Option(help="grid: default (the bundled one) or quick")] = "default",
     models: Annotated[str | None, typer.Option(
-        help="comma-separated models to build, e.g. SRKV,LOG (default: all of the grid)")] = None,
+        help="comma-separated models to build, of {models} (default: all of the grid)")
+    ] = None,
     kinds: Annotated[str | None, typer.Option(
         help="comma-separated table kinds: halfspace, layer-bonded, layer-frictionless")] = None,
     workers: Annotated[int | None, typer.Option(
@@ -538,15 +585,17 @@ def library_build_cmd(
                f"{rep.wall_time_s:.1f} s on {rep.backend}")
 
 
-@library_app.command("plot")
+@library_app.command("plot", cls=_ModelHelp)
 @clean_errors
 def library_plot_cmd(
     kind: Annotated[str, typer.Argument(
-        help="family (Pi vs Pi_tau_theta per shape), au-plane (Pi_a vs Pi_u), "
-             "srkv-chart (Pi_rest vs Pi_u), log-chart (Pi_rest vs Pi_theta_tu)")],
+        help="family (Pi vs Pi_tau_theta per shape), au-plane (Pi_a vs Pi_u), or a model's "
+             "identification chart: {charts} (solids: Pi_rest vs Pi_u, fluids: Pi_rest vs "
+             "Pi_theta_tu)")],
     out: Annotated[str, typer.Option("--out", help="figure file (.png or .pdf)")],
     model: Annotated[str | None, typer.Option(
-        help="model of the family plot: MX, SLS, PL, SRKV, LOG (default SRKV)")] = None,
+        help="model of the family plot: {models} (default: the library's first model with "
+             "a shape parameter)")] = None,
     library: Annotated[str | None, typer.Option(
         help="library file (default: the bundled one)")] = None,
     chi: Annotated[float, typer.Option(
@@ -566,12 +615,12 @@ def library_plot_cmd(
     typer.echo(f"wrote {path}")
 
 
-@app.command("design")
+@app.command("design", cls=_ModelHelp)
 @clean_errors
 def design_cmd(
-    model: Annotated[str, typer.Option("--model", help="MX, SLS, PL, SRKV or LOG")],
+    model: Annotated[str, typer.Option("--model", help="{models}")],
     shape: Annotated[float | None, typer.Option(
-        help="shape parameter: alpha (SLS), beta (PL), gamma (SRKV), lam (LOG); none for MX")
+        help="shape parameter: {shapes}")
     ] = None,
     w_u: Annotated[float, typer.Option(
         "--w-u", help="weight of the penetration objective f_u = 1 - u_el/u_ve, in [0, 1]")
@@ -583,8 +632,8 @@ def design_cmd(
     M: Annotated[float | None, typer.Option("--M", help="impactor (sled) mass [kg]")] = None,
     V: Annotated[float | None, typer.Option("--V", help="impact velocity [m/s]")] = None,
     E: Annotated[float | None, typer.Option(
-        "--E", help="reference modulus [Pa]: E (MX), E0 (SLS, PL, LOG), E_inf (SRKV); with "
-                    "--R --M --V gives tau in seconds")] = None,
+        "--E", help="reference modulus [Pa]: {moduli}; with --R --M --V gives tau in "
+                    "seconds")] = None,
     nu: Annotated[float, typer.Option(help="Poisson ratio")] = 0.0,
     thickness: Annotated[float | None, typer.Option(
         help="specimen thickness [m] (needs --R --M --V --E); inf for a half-space")] = None,
@@ -608,6 +657,9 @@ def design_cmd(
     tol: Annotated[float, typer.Option(help="solver tolerance when simulating")] = 1e-4,
     plot: Annotated[str | None, typer.Option(
         "--plot", help="save the design figure (.png, .pdf or .svg)")] = None,
+    fixed: Annotated[list[str] | None, typer.Option(
+        "--fixed", "-p", help="fixed model parameter KEY=VALUE (repeat), for a model that "
+                              "has them: {fixed}")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Optimal characteristic time of a protector material (multi-objective, Pareto)."""
@@ -622,7 +674,7 @@ def design_cmd(
     des = design_protector(model, shape, w_u=w_u, w_a=w_a, R=R, M=M, V=V, E=E, nu=nu,
                            thickness=thickness, chi=chi, base=base, source=source,
                            library=library, pi_range=pi_range, ideal=ideal,
-                           normalisation=normalisation, tol=tol)
+                           normalisation=normalisation, tol=tol, fixed=parse_params(fixed))
     plotted = None
     if plot:
         from labqc.design.plots import plot_design
@@ -666,20 +718,24 @@ def design_cmd(
 
 # ------------------------------------------------------------------ identification (issue 6)
 
-@app.command("identify")
+@app.command("identify", cls=_ModelHelp)
 @clean_errors
 def identify_cmd(
     traces: Annotated[list[str], typer.Argument(
         help="trace file(s): .h5 (labqc) or .csv (time_s,position_m); several impacts on the "
              "same specimen are fitted jointly")],
-    model: Annotated[str, typer.Option("--model", help="MX, SLS, PL, SRKV or LOG")],
+    model: Annotated[str, typer.Option("--model", help="{models}")],
+    fixed: Annotated[list[str] | None, typer.Option(
+        "--fixed", "-p", help="fixed (given, not identified) model parameter KEY=VALUE "
+                              "(repeat), for a model that has them: {fixed}")] = None,
     Y: Annotated[float | None, typer.Option(
         "--Y", help="equilibrium indentation modulus E_inf/(1-nu^2) [Pa], e.g. from a "
-                    "relaxation plateau (SRKV, SLS)")] = None,
+                    "relaxation plateau ({Y_models})")] = None,
     Y_std: Annotated[float | None, typer.Option(
         "--Y-std", help="standard uncertainty of --Y [Pa] (default 2 %)")] = None,
     lambda_over_E0: Annotated[float | None, typer.Option(
-        "--lambda-over-E0", help="LOG creep ratio lam/E0 [1/Pa] from a creep test")] = None,
+        "--lambda-over-E0", help="creep ratio lam/E0 [1/Pa] from a creep test "
+                                 "({lambda_models})")] = None,
     lambda_over_E0_std: Annotated[float | None, typer.Option(
         "--lambda-over-E0-std", help="standard uncertainty of --lambda-over-E0 [1/Pa] "
                                      "(default 3 %)")] = None,
@@ -689,7 +745,8 @@ def identify_cmd(
     relaxation_depth: Annotated[float | None, typer.Option(
         "--relaxation-depth", help="held depth [m] if the relaxation record has none")] = None,
     creep: Annotated[str | None, typer.Option(
-        "--creep", help="creep record (.csv/.h5): lam/E0 (LOG) or beta (PL)")] = None,
+        "--creep", help="creep record (.csv/.h5): lam/E0 ({lambda_models}) or beta "
+                        "({beta_models})")] = None,
     creep_stress: Annotated[float | None, typer.Option(
         "--creep-stress", help="creep stress [Pa] if the record has no stress column")] = None,
     creep_height: Annotated[float | None, typer.Option(
@@ -748,7 +805,7 @@ def identify_cmd(
         surface_position=surface, fit_onset=fit_onset,
         features=tuple(f.strip() for f in features.split(",") if f.strip()),
         library=library, refine_traces=refine, verification=verify,
-        thresholds=parse_params(threshold))
+        thresholds=parse_params(threshold), fixed=parse_params(fixed))
     if as_json:
         typer.echo(json.dumps(to_jsonable(out.summary())))
         return
@@ -812,7 +869,17 @@ def identify_relaxation_cmd(
         typer.echo(f"warning: {note}")
 
 
-@app.command("identify-creep")
+def _log_form_check(res) -> str:
+    """``MODEL: reason`` of the creep record's logarithmic-form check."""
+    from labqc.identify.priors import models_with
+
+    models = [m for m in models_with("lambda_over_E0") if m in res.model_check]
+    if not models:
+        return "no model with lam/E0 registered"
+    return f"{', '.join(models)}: {res.model_check[models[0]]['reason']}"
+
+
+@app.command("identify-creep", cls=_ModelHelp)
 @clean_errors
 def identify_creep_cmd(
     record: Annotated[str, typer.Argument(
@@ -828,7 +895,8 @@ def identify_creep_cmd(
     t_origin: Annotated[float | None, typer.Option(
         help="time of the load step [s] (default: automatic)")] = None,
     model: Annotated[str | None, typer.Option(
-        "--model", help="check the record against LOG or PL and print its auxiliary data")
+        "--model", help="check the record against {creep_models} and print its auxiliary "
+                        "data")
     ] = None,
     E0: Annotated[float | None, typer.Option(
         "--E0", help="instantaneous modulus [Pa], if known (gives the PL tau)")] = None,
@@ -852,7 +920,7 @@ def identify_creep_cmd(
                f"log10 time)")
     typer.echo(f"offset      log10(sigma0·lam/E0) = {res.log10_offset:.4f}")
     typer.echo(f"lam/E0      {res.lambda_over_E0:.5g} ± {res.lambda_over_E0_std:.2g} 1/Pa "
-               f"(LOG: {res.model_check['LOG']['reason']})")
+               f"({_log_form_check(res)})")
     if res.tau is not None:
         typer.echo(f"tau         {res.tau:.5g} ± {res.tau_std:.2g} s ({res.tau_note})")
     else:
