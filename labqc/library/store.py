@@ -153,8 +153,13 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
                 for a in spec.axes:
                     d = ga.create_dataset(a.name, data=a.array)
                     d.attrs["coordinate"] = a.coordinate
-                    d.attrs["units"] = "1"
-                    d.attrs["description"] = _AXIS_DESCRIPTION[a.name]
+                    if a.name in _AXIS_DESCRIPTION:
+                        d.attrs["units"] = "1"
+                        d.attrs["description"] = _AXIS_DESCRIPTION[a.name]
+                    else:  # a fixed parameter of the model (registry declaration)
+                        p = info.param(a.name)
+                        d.attrs["units"] = p.unit or "1"
+                        d.attrs["description"] = f"fixed parameter {p.name}: {p.doc}"
                 gr = g.create_group("responses")
                 for name in RESPONSES:
                     d = gr.create_dataset(name, data=t.responses[name], **comp)

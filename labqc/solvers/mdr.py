@@ -96,8 +96,9 @@ def _conv_model(material):
     if info.kernel is not None:
         names = [n for n in (info.modulus, info.shape, "tau") if n is not None]
         return _kernel_id(info.kernel), np.array([p[n] for n in names], float), empty, empty
-    ser = material.dirichlet(1e-12, 1e12, rtol=1e-10)
-    if not ser.exact:
+    ser = None if material._exact_dirichlet() is None else material.dirichlet(
+        1e-12, 1e12, rtol=1e-10)
+    if ser is None or not ser.exact:
         raise LabqcError(f"model {name} has no closed-form creep integral for "
                          "method='convolution'; simulate it with method='prony' (its "
                          "Dirichlet series, the default fast path)")
