@@ -439,3 +439,26 @@ def test_model_without_kernel_refuses_convolution_and_runs_prony(toys):
                  tol=1e-4)
     assert a.u_max == pytest.approx(b.u_max, rel=1e-12)
     assert a.v_final == pytest.approx(b.v_final, rel=1e-12)
+
+
+def test_cli_builds_the_tables_of_a_registered_model(toys, tmp_path):
+    """``labqc library build --models KEY`` of a model registered after import, fixed axis
+    included; ``library info`` lists it; the build help names it."""
+    from typer.testing import CliRunner
+
+    from labqc.cli import app
+
+    runner = CliRunner()
+    out = tmp_path / "q.h5"
+    res = runner.invoke(app, ["library", "build", "--grid", "quick", "--models", "TSLSQ",
+                              "--out", str(out), "--workers", "1", "--no-progress", "--json"])
+    assert res.exit_code == 0, res.output
+    rep = json.loads(res.output)
+    assert rep["n_points"] == 3 * 3 * 5 and rep["n_failed"] == 0
+    res = runner.invoke(app, ["library", "info", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.output)
+    assert info["models"] == ["TSLSQ"]
+    assert list(info["tables"][0]["axes"]) == ["shape", "q", "Pi_tau_theta"]
+    res = runner.invoke(app, ["library", "build", "--help"])
+    assert "TSLSQ" in res.output
