@@ -278,21 +278,6 @@ def _refuse_existing(out: str, overwrite: bool) -> None:
                          "--out, or --overwrite to replace it)")
 
 
-def _sim_port_with_rig(port: str, rig: str) -> str:
-    """A ``sim://`` port simulates the rig given by ``--rig`` (its impactor and specimen)
-    unless the URL names its own ``calib`` file."""
-    from pathlib import Path
-    from urllib.parse import parse_qsl, quote, urlsplit
-
-    parts = urlsplit(port)
-    if parts.scheme.lower() != "sim" or any(k == "calib" for k, _ in parse_qsl(parts.query)):
-        return port
-    calib = "calib=" + quote(str(Path(rig).resolve()), safe="/")
-    sep = "&" if parts.query else ""
-    base = port.split("?", 1)[0]
-    return f"{base}?{parts.query}{sep}{calib}"
-
-
 @app.command("acquire")
 @clean_errors
 def acquire_cmd(
@@ -320,7 +305,6 @@ def acquire_cmd(
     settings = AcquisitionSettings(pretrigger_s=pretrigger, max_duration_s=timeout,
                                    post_rebound_s=post)
     _refuse_existing(out, overwrite)
-    port = _sim_port_with_rig(port, rig)
     show, done = _progress_printer(quiet or as_json)
     try:
         res = acquire(port, rig, out, launcher=None if launcher == "none" else launcher,
@@ -602,13 +586,17 @@ def library_plot_cmd(
         help="sqrt(R*u_el)/H of a finite specimen (0: half-space)")] = 0.0,
     nu: Annotated[float, typer.Option(help="Poisson ratio (finite specimens)")] = 0.0,
     base: Annotated[str, typer.Option(help="specimen base: bonded or frictionless")] = "bonded",
+    fixed: Annotated[list[str] | None, typer.Option(
+        "--fixed", "-p", help="fixed model parameter KEY=VALUE of the family or chart plot "
+                              "(default: the table's middle node): {fixed}")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Draw master-curve figures of the thesis kinds to PNG or PDF."""
     from labqc.library import load_library
     from labqc.library.plots import make_plot
 
-    path = make_plot(kind, load_library(library), out, model=model, chi=chi, nu=nu, base=base)
+    path = make_plot(kind, load_library(library), out, model=model, chi=chi, nu=nu, base=base,
+                     fixed=parse_params(fixed))
     if as_json:
         typer.echo(json.dumps({"figure": str(path), "kind": kind}))
         return

@@ -171,7 +171,10 @@ def test_sensor_model_mismatch_is_refused_before_firing(tmp_path):
     (tmp_path / "rig25.toml").write_text(text)
     with pytest.raises(AcquisitionError, match="is 'ILD1420-50' but the rig file .* expects "
                                                "'ILD1420-25'"):
-        acquire(f"sim://laser?{FAST}&id=mm", tmp_path / "rig25.toml", tmp_path / "mm.h5")
+        # the simulated rig carries the reference rig's 50 mm sensor (calib=), the rig file
+        # given to acquisition a 25 mm one
+        acquire(f"sim://laser?{FAST}&id=mm&calib={RIG.resolve()}", tmp_path / "rig25.toml",
+                tmp_path / "mm.h5")
     assert not (tmp_path / "mm.h5").exists()
 
 

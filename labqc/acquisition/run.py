@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from labqc.acquisition.check import check_at_rest
-from labqc.acquisition.ports import launcher_url_for
+from labqc.acquisition.ports import launcher_url_for, sim_port_for_rig
 from labqc.acquisition.quicklook import detect_contact, quicklook
 from labqc.acquisition.result import AcquisitionResult
 from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
@@ -87,6 +87,7 @@ def acquire(port: str, rig: Rig | str | Path, out: str | Path, *,
     out = Path(out)
     if out.suffix.lower() not in (".h5", ".hdf5"):
         raise LabqcError(f"output file {out} must end in .h5 or .hdf5")
+    port = sim_port_for_rig(port, rig.source or None)  # sim:// simulates this rig file
     if launcher == "auto":
         launcher = launcher_url_for(port)
         if launcher is None:
