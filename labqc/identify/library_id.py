@@ -44,6 +44,7 @@ from labqc.identify.models import ModelSpec, model_spec
 from labqc.materials.registry import model_info
 from labqc.identify.priors import Prior, check_priors
 from labqc.identify.result import Candidate, Identification
+from labqc.solvers import Impactor, Specimen, simulate
 from labqc.solvers.hertz import hertz_scales
 
 __all__ = ["LibrarySettings", "identify_library", "DEFAULT_FEATURES", "predict_features"]
@@ -528,8 +529,6 @@ def _worst(pb: _Problem, q) -> tuple[str, float, str]:
 
 def _corrections(pb: _Problem, q, tol: float) -> tuple[np.ndarray, list[str], dict]:
     """Feature corrections (n_imp, n_f) real conditions - master-curve conditions."""
-    from labqc.solvers import Impactor, Specimen, simulate
-
     setup, spec = pb.setup, pb.spec
     corr = np.zeros_like(pb.meas)
     notes: list[str] = []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -96,9 +97,7 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
     result = replace(result, control=control, register=str(reg_path) if reg_path else None,
                      outputs=outputs)
     if pdf:
-        import time
-
-        from labqc.report import write_report
+        from labqc.report import write_report  # deliberately lazy: the report stack
 
         t0 = time.perf_counter()
         write_report(result, pdf_path)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from labqc.errors import LabqcError
 from labqc.io.atomic import atomic_path
+from labqc.report import pages as _pages
 
 __all__ = ["report_figures", "write_report", "save_pages_png"]
 
@@ -26,9 +27,7 @@ def _agg():
 def report_figures(result) -> list[tuple[str, object]]:
     """``[(page title, matplotlib Figure), ...]`` of the report of a :class:`LotResult`."""
     _agg()
-    from labqc.report.pages import build_document
-
-    doc = build_document(result)
+    doc = _pages.build_document(result)
     figs = doc.finish()
     return list(zip(doc.titles, figs, strict=True))
 

@@ -33,6 +33,7 @@ from labqc.signal.features import STANDARD_GRAVITY
 from labqc.signal.limits import LIMITS
 from labqc.signal.steps import _features
 from labqc.signal.steps import _small_spikes  # noqa: F401  (kept for existing imports)
+from labqc.trace import Trace
 
 #: Plausibility limits of an impact record (outside them: ``checks["plausible_scales"]``
 #: false and a warning naming the likely unit error); see :class:`AnalysisLimits`.
@@ -382,8 +383,6 @@ def apply_sensor_calibration(trace, sensor):
     labqc.trace.Trace
         Same times and validity, calibrated positions, ``meta["calibrated_from_readings"]``.
     """
-    from labqc.trace import Trace
-
     to_pos = getattr(sensor, "to_position", None)
     if not callable(to_pos):
         raise LabqcError("the rig calibration has no sensor calibration (sign, scale, offset)")
