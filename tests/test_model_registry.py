@@ -384,6 +384,11 @@ def test_toy_library_with_a_fixed_axis_round_trip(toys, tmp_path):
     assert st == 0 and r["Pi_u"] == pytest.approx(v[0], rel=1e-12)
     with pytest.raises(Exception, match="fixed"):
         lib.lookup("TSLSQ", shape=0.6, Pi_tau_theta=x)
+    from labqc.library.plots import make_plot
+
+    for kind, kw in (("family", {"model": "TSLSQ", "fixed": {"q": 0.5}}), ("au-plane", {}),
+                     ("tslsq-chart", {})):
+        assert make_plot(kind, lib, tmp_path / f"{kind}.png", **kw).stat().st_size > 1000
 
     # identification: features of the material at a node (shape 0.6, q = 1.0)
     from labqc.materials import material

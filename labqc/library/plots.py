@@ -80,11 +80,29 @@ def _save(fig, out) -> Path:
     return out
 
 
-def _curve(lib, model, shape, chi, nu, base, n=400):
+def _curve(lib, model, shape, chi, nu, base, fixed=None, n=400):
     rng = lib.ranges(model, chi, base)["Pi_tau_theta"]
     x = np.logspace(np.log10(rng[0]), np.log10(rng[1]), n)
-    r = lib.lookup(model, shape=shape, Pi_tau_theta=x, chi=chi, nu=nu, base=base)
+    r = lib.lookup(model, shape=shape, Pi_tau_theta=x, chi=chi, nu=nu, base=base,
+                   fixed=fixed or None)
     return x, r
+
+
+def _fixed(lib, model, fixed, chi, base) -> dict[str, float]:
+    """The values of the model's fixed parameters for a figure: the given ones (checked), or
+    the middle tabulated node of each fixed axis."""
+    info = model_info(model)
+    if fixed:
+        return info.check_fixed(fixed)
+    if not info.fixed:
+        return {}
+    t = lib.table(model, chi, base)
+    return {f: t.spec.axis(f).values[(len(t.spec.axis(f).values) - 1) // 2] for f in info.fixed}
+
+
+def _fixed_text(model, fx) -> str:
+    info = model_info(model)
+    return "".join(f", {info.param(k).label} = {v:g}" for k, v in fx.items())
 
 
 def _shapes(lib, model, shapes, chi, base):
@@ -139,12 +157,14 @@ def _relaxed_ratio(model, s) -> float | None:
 
 
 def plot_family(lib, model: str, out, chi: float = 0.0, nu: float = 0.0,
-                base: str = "bonded", shapes=None) -> Path:
-    """Pi_u, Pi_rest and Pi_a against Pi_tau_theta for a family of shape parameters."""
+                base: str = "bonded", shapes=None, fixed=None) -> Path:
+    """Pi_u, Pi_rest and Pi_a against Pi_tau_theta for a family of shape parameters (at the
+    given values of the model's fixed parameters, default: their middle tabulated nodes)."""
     model = check_model(model)
+    fx = _fixed(lib, model, fixed, chi, base)
     fig, axes = _figure(3, 4.3, 3.8)
     for s in _shapes(lib, model, shapes, chi, base):
-        x, r = _curve(lib, model, s, chi, nu, base)
+        x, r = _curve(lib, model, s, chi, nu, base, fx)
         for ax, key in zip(axes, ("Pi_u", "Pi_rest", "Pi_a"), strict=True):
             ax.plot(x, r[key], label=_label(model, s))
         ratio = _relaxed_ratio(model, s)
@@ -161,7 +181,7 @@ def plot_family(lib, model: str, out, chi: float = 0.0, nu: float = 0.0,
         axes[0].set_yscale("log")
         axes[2].set_yscale("log")
     where = "half-space" if not chi else f"χ = {chi:g}, ν = {nu:g}, {base} base"
-    fig.suptitle(f"{model} master curves ({where})")
+    fig.suptitle(f"{model} master curves ({where}{_fixed_text(model, fx)})")
     axes[1].legend(fontsize=7)
     return _save(fig, out)
 
@@ -171,10 +191,11 @@ def plot_au_plane(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bond
     fig, (ax,) = _figure(1, 6.0, 5.0)
     colors = {m: model_info(m).color for m in lib.models}
     for model in lib.models:
+        fx = _fixed(lib, model, None, chi, base)
         for k, s in enumerate(_shapes(lib, model, None, chi, base)):
-            _, r = _curve(lib, model, s, chi, nu, base)
+            _, r = _curve(lib, model, s, chi, nu, base, fx)
             ax.plot(r["Pi_u"], r["Pi_a"], color=colors[model], lw=0.9, alpha=0.5 + 0.5 * (k % 2),
-                    label=model if k == 0 else None)
+                    label=model + _fixed_text(model, fx) if k == 0 else None)
     u = np.logspace(-1, 1.5, 50)
     ax.plot(u, 1.0 / u, "k--", lw=1.0, label="elastic: Π_a Π_u = 1")
     ax.set_xscale("log")
@@ -188,42 +209,47 @@ def plot_au_plane(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bond
 
 
 def plot_chart(lib, model: str, out, chi: float = 0.0, nu: float = 0.0, base: str = "bonded",
-               shapes=None) -> Path:
+               shapes=None, fixed=None) -> Path:
     """The identification chart of ``model``: for a solid Pi_rest against Pi_u per shape value
     with iso-Pi_tau_theta lines (thesis Fig. 4.16a), for a fluid Pi_rest against
-    Pi_theta_tu = theta/t_u per shape value (Fig. 4.18a)."""
+    Pi_theta_tu = theta/t_u per shape value (Fig. 4.18a); fixed parameters as in
+    :func:`plot_family`."""
     model = check_model(model)
     info = model_info(model)
     if info.shape is None:
         raise LabqcError(f"{model} has no shape parameter: draw its family plot instead")
+    fx = _fixed(lib, model, fixed, chi, base)
     sym = info.shape_param.label
     fig, (ax,) = _figure(1, 6.0, 5.0)
     if info.fluid:
         for s in _shapes(lib, model, shapes, chi, base):
-            _, r = _curve(lib, model, s, chi, nu, base)
+            _, r = _curve(lib, model, s, chi, nu, base, fx)
             ax.plot(r["Pi_theta_tu"], r["Pi_rest"], label=f"{sym} = {s:g}")
         ax.set_xscale("log")
         ax.set_xlabel("Π_θtu = θ/t_u")
         ax.set_ylabel("Π_rest = v_final/V")
         ax.grid(True, which="both", lw=0.3)
         ax.legend(fontsize=8)
-        ax.set_title(f"{model}: restitution against θ/t_u")
+        ax.set_title(f"{model}: restitution against θ/t_u{_fixed_text(model, fx)}")
         return _save(fig, out)
     for s in _shapes(lib, model, shapes, chi, base):
-        _, r = _curve(lib, model, s, chi, nu, base)
+        _, r = _curve(lib, model, s, chi, nu, base, fx)
         ax.plot(r["Pi_u"], r["Pi_rest"], label=f"{sym} = {s:g}")
     lo, hi = lib.ranges(model, chi, base)["shape"]
     fam = _shapes(lib, model, shapes, chi, base)
     ss = np.linspace(max(lo, min(fam)), min(hi, max(fam)), 60)
-    for p in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0):
-        r = lib.lookup(model, shape=ss, Pi_tau_theta=p, chi=chi, nu=nu, base=base)
+    x_lo, x_hi = lib.ranges(model, chi, base)["Pi_tau_theta"]
+    for p in (v for v in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0) if x_lo <= v <= x_hi):
+        r = lib.lookup(model, shape=ss, Pi_tau_theta=p, chi=chi, nu=nu, base=base,
+                       fixed=fx or None)
         ax.plot(r["Pi_u"], r["Pi_rest"], "k:", lw=0.7)
         ax.annotate(f"Π_τθ={p:g}", (r["Pi_u"][-1], r["Pi_rest"][-1]), fontsize=6)
     ax.set_xlabel(f"Π_u = u_ve/u_el (u_el with {info.modulus})")
     ax.set_ylabel("Π_rest = v_final/V")
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{model}: restitution against penetration (identification chart)")
+    ax.set_title(f"{model}: restitution against penetration (identification chart)"
+                 f"{_fixed_text(model, fx)}")
     return _save(fig, out)
 
 
@@ -240,9 +266,10 @@ def plot_log_chart(lib, out, chi: float = 0.0, nu: float = 0.0, base: str = "bon
 
 
 def make_plot(kind: str, lib, out, model: str | None = None, chi: float = 0.0,
-              nu: float = 0.0, base: str = "bonded") -> Path:
+              nu: float = 0.0, base: str = "bonded", fixed=None) -> Path:
     """Draw figure ``kind`` (one of :func:`plot_kinds`) into ``out`` (.png or .pdf); the
-    family plot draws ``model`` (default: the library's first model with a shape parameter)."""
+    family plot draws ``model`` (default: the library's first model with a shape parameter);
+    ``fixed`` gives the values of its fixed parameters (family and chart plots)."""
     kinds = plot_kinds()
     if kind not in kinds:
         raise LabqcError(f"unknown plot {kind!r}; allowed: {', '.join(kinds)}")
@@ -252,9 +279,12 @@ def make_plot(kind: str, lib, out, model: str | None = None, chi: float = 0.0,
             if not with_shape:
                 raise LabqcError("the library has no model with a shape parameter; give --model")
             model = with_shape[0]
-        return plot_family(lib, model, out, chi, nu, base)
+        return plot_family(lib, model, out, chi, nu, base, fixed=fixed)
     if model is not None:
         raise LabqcError(f"--model applies to the family plot only, not to {kind}")
     if kind == "au-plane":
+        if fixed:
+            raise LabqcError("fixed parameters apply to the family and chart plots, not to "
+                             "au-plane (it draws every model at its middle tabulated values)")
         return plot_au_plane(lib, out, chi, nu, base)
-    return plot_chart(lib, _chart_model(kind), out, chi, nu, base)
+    return plot_chart(lib, _chart_model(kind), out, chi, nu, base, fixed=fixed)
