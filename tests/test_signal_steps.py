@@ -14,18 +14,20 @@ import numpy as np
 import pytest
 
 from labqc.errors import LabqcError
+from labqc.rig import reference_rig
 from labqc.signal import AnalysisSettings, RigParams, analyse_impact, steps
 from labqc.signal.limits import LIMITS, AnalysisLimits
 from labqc.signal.synthetic import hertz_contact, synthetic_trace
 
-M, R, V, FRICTION = 6.28, 0.025, 0.285, 0.42
-RIG = RigParams(M=M, R=R, surface_position=0.03, friction_force=FRICTION)
+REF = reference_rig()
+M, R, V, FRICTION = REF.M, REF.R, REF.impactor.V, REF.friction_force
+RIG = RigParams(M=M, R=R, surface_position=REF.sensor.surface_position, friction_force=FRICTION)
 
 
 @pytest.fixture(scope="module")
 def shot():
     return synthetic_trace(hertz_contact(165e3, R, M, V, FRICTION, damping=1.0), V,
-                           FRICTION / M, seed=3)
+                           FRICTION / M, surface=RIG.surface_position, seed=3)
 
 
 def _chain(trace, rig=RIG, s=AnalysisSettings(), lim=LIMITS):

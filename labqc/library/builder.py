@@ -26,7 +26,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -40,6 +40,7 @@ from labqc.library.groups import RESPONSES, material_for, modulus_for_u_el
 from labqc.library.interp import subgrid_error
 from labqc.library.store import DIAGNOSTICS, TableData, write_library
 from labqc.materials.registry import model_info
+from labqc.rig import reference_rig
 from labqc.runner import TaskRunner
 from labqc.solvers import Impactor, Specimen, simulate
 
@@ -84,9 +85,9 @@ class BuildSettings:
         Points per task sent to a worker.
     """
 
-    R: float = 0.025
-    M: float = 6.28
-    V: float = 0.285
+    R: float = field(default_factory=lambda: reference_rig().impactor.R)
+    M: float = field(default_factory=lambda: reference_rig().impactor.M)
+    V: float = field(default_factory=lambda: reference_rig().impactor.V)
     E_ref: float = 165e3
     layer_R: float = 1.0
     layer_H: float = 0.05

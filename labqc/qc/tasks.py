@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from labqc.errors import LabqcError
+from labqc.rig import reference_rig
 from labqc.runner import TaskRunner, forks, resolve_workers
 
 __all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers", "warm_up"]
@@ -292,10 +293,11 @@ def warm_up(identification: dict[str, Any] | None = None) -> float:
         from labqc.signal import RigParams, analyse_impact
         from labqc.signal.synthetic import hertz_contact, synthetic_trace
 
-        V = 0.285
-        tr, _ = synthetic_trace(hertz_contact(165e3, 0.025, 6.28, V, 0.42, damping=1.0), V,
-                                0.067, seed=0)
-        analyse_impact(tr, RigParams(M=6.28, R=0.025, surface_position=0.03))
+        rig = reference_rig()
+        V, x_s = rig.impactor.V, rig.sensor.surface_position
+        contact = hertz_contact(165e3, rig.R, rig.M, V, rig.friction_force, damping=1.0)
+        tr, _ = synthetic_trace(contact, V, rig.friction_force / rig.M, surface=x_s, seed=0)
+        analyse_impact(tr, RigParams(M=rig.M, R=rig.R, surface_position=x_s))
         if identification is not None:
             import labqc.identify  # noqa: F401
             from labqc.identify import RigSetup

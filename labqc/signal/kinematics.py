@@ -263,7 +263,7 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
         ``RigCalibration`` is converted with :meth:`RigParams.from_calibration`.
     settings : AnalysisSettings, optional
         Analysis settings; keyword ``options`` override single fields (e.g. ``window=17``,
-        ``surface_position=0.03``, ``M=6.28`` and ``R=0.025`` override the rig).
+        ``surface_position=0.03``; ``M``, ``R`` and ``friction_force`` override the rig).
 
     Returns
     -------
