@@ -78,26 +78,41 @@ def _set_parent_death_signal() -> None:
         pass
 
 
-def _watch_parent(parent_pid: int) -> None:
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def _watch_parent(parent_pid: int, is_ppid: bool) -> None:
     while True:
-        if os.getppid() != parent_pid:
-            os._exit(1)  # the parent is gone (re-parented): nobody wants our results
+        gone = os.getppid() != parent_pid if is_ppid else not _alive(parent_pid)
+        if gone:
+            os._exit(1)  # the parent is gone: nobody wants our results
         time.sleep(PARENT_POLL_S)
 
 
-def _worker_init(parent_pid: int, pdeathsig: bool) -> None:
+def _worker_init(parent_pid: int, pdeathsig: bool, method: str) -> None:
     """Initializer of every local worker process: exit when the parent dies.
 
     ``prctl(PR_SET_PDEATHSIG)`` fires when the *thread* that forked the worker ends, so it is
     used only when that is the parent's main thread; a daemon thread polling the parent pid
     covers the other cases, other platforms, and a parent that died before the prctl.
+    Workers of the ``forkserver`` start method are children of the fork server, which
+    outlives the parent while they run (they hold its liveness pipe): they watch the parent's
+    pid itself.
     """
-    if pdeathsig:
+    forked_by_parent = method != "forkserver"
+    if pdeathsig and forked_by_parent:
         _set_parent_death_signal()
-    if os.getppid() != parent_pid:
-        os._exit(1)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), name="labqc-parent-watch",
-                     daemon=True).start()
+    if (os.getppid() != parent_pid) if forked_by_parent else not _alive(parent_pid):
+        os._exit(1)  # the parent died before this worker got here
+    threading.Thread(target=_watch_parent, args=(parent_pid, forked_by_parent),
+                     name="labqc-parent-watch", daemon=True).start()
 
 
 def _check_reachable(scheduler) -> None:
@@ -188,9 +203,12 @@ class TaskRunner:
             t0 = time.perf_counter()
             self.warm()
             self.warm_s = time.perf_counter() - t0
+        import multiprocessing
+
         main = threading.current_thread() is threading.main_thread()
+        method = multiprocessing.get_start_method()
         self.pool = ProcessPoolExecutor(max_workers=n, initializer=_worker_init,
-                                        initargs=(os.getpid(), main))
+                                        initargs=(os.getpid(), main, method))
         self.backend, self.n_workers = "local", n
 
     def _close_pool(self, kill: bool = False) -> None:

@@ -115,16 +115,18 @@ def test_importing_the_runner_does_not_import_dask():
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
-@pytest.mark.parametrize("mechanism", ["pdeathsig", "watcher"])
+@pytest.mark.parametrize("mechanism", ["pdeathsig", "watcher", "forkserver"])
 def test_workers_exit_when_their_parent_is_killed(mechanism):
     # the parent starts a pool, reports its workers' pids and blocks in a call; it is then
-    # killed by SIGKILL (no clean-up code runs)
-    off = "labqc.runner._set_parent_death_signal = lambda: None" if mechanism == "watcher" \
-        else "pass"
+    # killed by SIGKILL (no clean-up code runs). "watcher": without the prctl; "forkserver":
+    # workers that are children of the fork server, not of the parent
+    setup = {"pdeathsig": "pass",
+             "watcher": "labqc.runner._set_parent_death_signal = lambda: None",
+             "forkserver": "multiprocessing.set_start_method('forkserver')"}[mechanism]
     script = textwrap.dedent(f"""
-        import os, sys, time
+        import multiprocessing, os, sys, time
         import labqc.runner
-        {off}
+        {setup}
         from labqc.runner import TaskRunner
         from tests.test_runner import _ppid_and_pid
         with TaskRunner(2) as r:
