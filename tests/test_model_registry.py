@@ -408,6 +408,10 @@ def test_toy_library_with_a_fixed_axis_round_trip(toys, tmp_path):
     assert idn.parameters["alpha"] == pytest.approx(0.6, abs=0.05)
     assert idn.parameters["E0"] == pytest.approx(E, rel=0.05)
     assert idn.material.params["q"] == 1.0
+    from labqc.identify.library_id import predict_features
+
+    pred = predict_features("TSLSQ", idn.parameters, [imp], setup, library=lib)[0]
+    assert pred[0] == pytest.approx(res.u_max, rel=0.02)  # u_max, through the fixed axis
 
 
 # ---------------------------------------------------------------------------------------------

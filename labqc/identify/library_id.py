@@ -326,9 +326,11 @@ def predict_features(model: str, parameters: dict, impacts, setup: RigSetup, *, 
                      nu: float | None = None, features=DEFAULT_FEATURES) -> np.ndarray:
     """Features predicted by the master curves for a material (no corrections).
 
-    Returns an array (n_impacts, n_features) in the order of ``features``.
+    Returns an array (n_impacts, n_features) in the order of ``features``; a model's fixed
+    parameters are taken from ``parameters``.
     """
     spec = model_spec(model)
+    spec = model_spec(spec, {f: parameters[f] for f in spec.fixed_names if f in parameters})
     imps = [impacts] if isinstance(impacts, ImpactData) else list(impacts)
     if nu is not None and nu != setup.nu:
         from dataclasses import replace
