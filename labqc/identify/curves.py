@@ -219,7 +219,11 @@ class SimulationCurves:
         info = model_info(check_model(model))
         out: dict[str, tuple[float, float]] = {"Pi_tau_theta": (1e-3, 1e3)}
         if info.shape is not None:
-            out["shape"] = info.curve_shape_range or info.shape_bounds
+            rng = info.curve_shape_range or info.shape_bounds
+            if rng is None:
+                raise LabqcError(f"model {info.key} declares neither curve_shape_range nor "
+                                 "shape_bounds: the simulated master curves need a shape range")
+            out["shape"] = tuple(rng)
         for p in info.fixed_params:  # any admissible value: simulated on demand
             out[p.name] = (p.lo, p.hi)
         if layered:
