@@ -39,7 +39,7 @@ import numpy as np
 
 from labqc._version import __version__
 from labqc.errors import LabqcError
-from labqc.identify.priors import Prior
+from labqc.identify.priors import Prior, models_with
 from labqc.identify.records import CreepRecord
 
 __all__ = ["CreepSettings", "CreepResult", "identify_creep", "CREEP_MODELS"]
@@ -50,8 +50,6 @@ def _creep_forms() -> dict[str, tuple[str, ...]]:
     """Which models each form of the creep analysis gives priors for, from the registry:
     the logarithmic form (lam/E0 [and tau]) for the models declaring ``lambda_over_E0``, the
     power law (beta) for those declaring ``beta`` (``ModelInfo.aux``)."""
-    from labqc.identify.priors import models_with
-
     return {"lambda_over_E0": models_with("lambda_over_E0"), "beta": models_with("beta")}
 
 

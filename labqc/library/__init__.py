@@ -9,6 +9,7 @@ Dask and matplotlib are imported only when used.
 
 from labqc.library.builder import BuildReport, BuildSettings, build_library, bundled_path
 from labqc.library.grid import GridSpec, TableSpec, default_grid, quick_grid
+from labqc.library import groups as _groups
 from labqc.library.groups import RESPONSES, ElasticScales, elastic_scales, pi_groups
 from labqc.library.lookup import MasterCurveLibrary, load_library
 
@@ -16,9 +17,7 @@ from labqc.library.lookup import MasterCurveLibrary, load_library
 def __getattr__(name: str):
     # MODELS, SHAPE_KEYS, MODULUS_KEYS follow the model registry (computed at each access)
     if name in ("MODELS", "SHAPE_KEYS", "MODULUS_KEYS"):
-        from labqc.library import groups
-
-        return getattr(groups, name)
+        return getattr(_groups, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [

@@ -24,8 +24,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import labqc.materials  # noqa: F401  (registers every built-in model)
 from labqc.errors import LabqcError
+from labqc.materials import material
 from labqc.materials.registry import master_curve_models, model_info
 from labqc.solvers.hertz import HertzScales, hertz_scales
 
@@ -280,8 +280,6 @@ def material_for(model: str, shape: float | None, Pi_tau_theta: float, *, R: flo
     material; ``shape`` is the model's shape parameter (alpha/beta/gamma/lam; ignored for MX);
     ``fixed`` the values of its fixed parameters (e.g. ``{"q": 0.5}``), if it has any.
     """
-    from labqc.materials import material
-
     model = check_model(model)
     info = model_info(model)
     sc = elastic_scales(R, M, V, E_ref=E_ref, nu=nu)

@@ -23,6 +23,7 @@ import numpy as np
 
 from labqc.errors import LabqcError
 from labqc.library.groups import check_model
+from labqc.materials import material
 from labqc.materials.registry import master_curve_models, model_info
 
 __all__ = ["PLOT_KINDS", "make_plot", "plot_family", "plot_au_plane", "plot_chart",
@@ -131,8 +132,6 @@ def _label(model, s):
 def _instantaneous_scaling(model) -> bool:
     """True when the model's Hertz scales use its instantaneous modulus (E_ref·J(0+) = 1):
     then Pi_u grows well above 1 and is drawn on a log axis."""
-    from labqc.materials import material
-
     info = model_info(model)
     kw = {info.modulus: 1.0, "tau": 1.0}
     for p in info.params:
