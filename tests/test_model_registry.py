@@ -471,3 +471,28 @@ def test_cli_builds_the_tables_of_a_registered_model(toys, tmp_path):
     assert list(info["tables"][0]["axes"]) == ["shape", "q", "Pi_tau_theta"]
     res = runner.invoke(app, ["library", "build", "--help"])
     assert "TSLSQ" in res.output
+
+
+def test_identify_round_trip_with_a_fixed_parameter(toys):
+    """identify(..., fixed=...) on an analysed synthetic trace of a toy model: simulated
+    master curves, refinement and verification carry the given q; the material is found
+    again (tolerances: a few sigma of the trace noise)."""
+    from labqc.identify import ImpactData, RigSetup, identify
+    from labqc.materials import material
+    from labqc.signal import RigParams, analyse_impact
+    from labqc.signal.synthetic import ContactHistory, synthetic_trace
+    from labqc.solvers import Specimen, simulate
+
+    setup = RigSetup(friction_force=0.0)
+    mat = material("TSLSQ", E0=2e5, alpha=0.6, tau=0.02, q=1.0)
+    r = simulate(mat, setup.impactor(0.3), Specimen(), tol=1e-5)
+    tr, _ = synthetic_trace(ContactHistory.from_result(r), 0.3, 0.0, seed=3)
+    kin = analyse_impact(tr, RigParams(M=setup.M, R=setup.R, surface_position=0.03))
+    imp = ImpactData.from_kinematics(kin, tr, label="toy")
+    idn = identify([imp], "TSLSQ", setup, library="simulate", fixed={"q": 1.0},
+                   refine_traces=True)
+    assert idn.method == "refine" and idn.parameters["q"] == 1.0
+    assert idn.confidence["q"] == 0.0 and idn.verification.passed
+    assert idn.parameters["alpha"] == pytest.approx(0.6, abs=5 * idn.confidence["alpha"] + 1e-3)
+    assert idn.parameters["E0"] == pytest.approx(2e5, abs=5 * idn.confidence["E0"] + 2e3)
+    assert idn.parameters["tau"] == pytest.approx(0.02, abs=5 * idn.confidence["tau"] + 2e-4)
