@@ -37,8 +37,6 @@ def test_reference_rig_is_the_shipped_file():
     assert (Impactor().R, Impactor().M, Impactor().V) == (rig.R, rig.M, rig.impactor.V)
 
 
-@pytest.mark.xfail(strict=False, reason="library builder, QC warm-up and library groups are "
-                   "being moved to labqc.rig.reference_rig() in the same change set")
 def test_no_reference_rig_number_in_library_code():
     """6.28 kg and 0.42076 N are stated in the rig file only (string data excepted)."""
     banned = {6.28, 0.42076}

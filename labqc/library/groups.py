@@ -27,6 +27,7 @@ from typing import Any
 from labqc.errors import LabqcError
 from labqc.materials import material
 from labqc.materials.registry import master_curve_models, model_info
+from labqc.rig import reference_rig
 from labqc.solvers.hertz import HertzScales, hertz_scales
 
 __all__ = [
@@ -101,9 +102,21 @@ RESPONSE_DEFINITIONS: dict[str, str] = {
 #: Time groups derived from the stored responses and Pi_tau_theta.
 TIME_GROUPS = ("Pi_tau_tu", "Pi_tau_ta", "Pi_theta_tu")
 
-#: The reference rig (PHYSICS.md §1, §6): R = 25 mm, M = 6.28 kg, V = 0.285 m/s, Sylomer
-#: Y = 165 kPa. Any other choice gives the same half-space master curves.
-REFERENCE_RIG: dict[str, float] = {"R": 0.025, "M": 6.28, "V": 0.285, "E_ref": 165e3}
+#: Modulus of the reference foam (Sylomer, PHYSICS.md §6) [Pa], the scale of the master
+#: curves' reference impact.
+REFERENCE_E_REF = 165e3
+
+
+def _reference_impact() -> dict[str, float]:
+    """The reference impact of the master curves: the reference rig's R, M and nominal V
+    (read from its rig file) on the reference foam's modulus. Any other choice gives the
+    same half-space master curves."""
+    imp = reference_rig().impactor
+    return {"R": imp.R, "M": imp.M, "V": imp.V, "E_ref": REFERENCE_E_REF}
+
+
+#: ``REFERENCE_RIG`` (R [m], M [kg], V [m/s], E_ref [Pa]) is derived on access.
+_DERIVED["REFERENCE_RIG"] = _reference_impact
 
 
 @dataclass(frozen=True)
