@@ -68,6 +68,9 @@ class RigParams:
         with its reserve); samples outside are sensor errors, samples at the ends saturation.
     source : str or None
         Where the values come from (calibration file, options).
+    profile : {"sphere", "paraboloid"} or None
+        Impactor profile (the validity check names the Hertz range only for a paraboloid
+        or an unknown profile).
     """
 
     M: float | None = None
@@ -76,6 +79,7 @@ class RigParams:
     surface_position: float | None = None
     position_range: tuple[float, float] | None = None
     source: str | None = None
+    profile: str | None = None
 
     @classmethod
     def from_calibration(cls, cal, source: str | None = None) -> RigParams:
@@ -102,7 +106,8 @@ class RigParams:
                    friction_force=_opt_float(getattr(cal, "friction_force", None)),
                    surface_position=_opt_float(getattr(sensor, "surface_position", None)),
                    position_range=rng,
-                   source=source or str(getattr(cal, "source", None) or "calibration"))
+                   source=source or str(getattr(cal, "source", None) or "calibration"),
+                   profile=getattr(getattr(cal, "impactor", None), "shape", None))
 
 
 def _opt_float(v):

@@ -960,8 +960,11 @@ def validity_checks(p: Prepared, ap: Approach, on: Onset, rb: Rebound, wf: Windo
     if rig.R:
         checks["small_penetration"] = bool(u_max / rig.R <= lim.max_penetration_ratio)
         if not checks["small_penetration"]:
+            # the exact sphere holds beyond the Hertz range; small strain does not
+            why = ("large penetration, outside small-strain linear viscoelasticity"
+                   if rig.profile == "sphere" else "outside the Hertz range")
             warnings.append(f"u_max/R = {u_max / rig.R:.2f} > {lim.max_penetration_ratio:g}: "
-                            f"outside the Hertz range")
+                            f"{why}")
     checks["rebound"] = bool(rb.v_final > 0)
     checks["contact_resolved"] = bool((t_sep - t0) / dt >= lim.min_contact_samples)
     if not checks["contact_resolved"]:

@@ -403,7 +403,8 @@ def _finish(rec, material, impactor, hs, settings) -> ImpactResult:
                         "outside small-strain linear viscoelasticity")
     if u_max / impactor.R > 0.1 and impactor.shape == "paraboloid":
         validity.append(f"u_max/R = {u_max / impactor.R:.3g} > 0.1: the paraboloid (Hertz) "
-                        "profile departs from the sphere; use shape='sphere'")
+                        "profile departs from the sphere; use the sphere profile (--shape sphere, "
+                        "Impactor(shape='sphere'))")
     if fric > 0.1 * M * a_max:
         validity.append(f"rail friction {fric:.3g} N exceeds 10 % of the peak contact force "
                         f"{M * a_max:.3g} N: friction dominates the rebound")
