@@ -22,7 +22,7 @@ from _machine import machine as _machine  # noqa: E402  (benchmarks/ is on sys.p
 
 from labqc.materials import SRKV, LogCreep, PowerLaw
 from labqc.materials import dirichlet as dmod
-from labqc.materials._dimless import DIMLESS_J, FLUID, j0_dimless
+from labqc.materials.registry import model_info
 
 
 def machine() -> str:
@@ -53,12 +53,12 @@ def error_vs_terms(lines: list[str]) -> None:
     lines.append("|---|---|" + "---|" * len(dmod.TERMS_PER_DECADE))
     for name, shape in (("PL", 0.3), ("PL", 0.5), ("PL", 0.01), ("SRKV", 0.5), ("SRKV", 0.97),
                         ("SRKV", 0.999), ("LOG", 1.0), ("LOG", 25.0), ("LOG", 1000.0)):
-        f = DIMLESS_J[name]
+        info = model_info(name)
         row = []
         for m in dmod.TERMS_PER_DECADE:
-            J_i, _, _, err = dmod._fit_once(lambda x, f=f, s=shape: f(x, s),
-                                            j0_dimless(name, shape), 1e-3, 1e3, m, FLUID[name],
-                                            dmod.LAM_TOP[name])
+            J_i, _, _, err = dmod._fit_once(lambda x, s=(shape,): info.dimless_J(x, s),
+                                            info.dimless_J0((shape,)), 1e-3, 1e3, m, info.fluid,
+                                            info.lam_top)
             row.append(f"{err:.1e} ({J_i.size})")
         lines.append(f"| {name} | {shape:g} | " + " | ".join(row) + " |")
     lines.append("\nEntries: max relative error (number of non-zero terms).\n")

@@ -6,7 +6,8 @@ code:
 * ``quad_J_integral``: adaptive quadrature (QUADPACK) of J instead of the closed forms.
 * ``ml_series``, ``ml_asymptotic``, ``ml_spectral``: Mittag-Leffler by its power series
   (math.fsum), its large-argument expansion and its spectral (Laplace-Stieltjes) integral,
-  instead of the Talbot contour.
+  instead of the Talbot contour; ``ml2_series_mp``: the two-parameter E_{q,b} by its power
+  series in mpmath with enough digits to absorb the cancellation.
 * ``talbot_R``: relaxation modulus by the *fixed* Talbot inversion (Abate & Valko 2004) of the
   closed-form Laplace transforms (thesis B.33, B.41, B.44), instead of fit + interconversion.
 * ``carson_modulus``: R* = 1/(i w J_hat(i w)) by quadrature of the closed-form J continued to
@@ -70,10 +71,31 @@ def ml_series(x: float, beta: float, kmax: int = 400) -> float:
     return math.fsum(terms)
 
 
-def ml_asymptotic(x: float, beta: float, K: int = 6) -> float:
-    """Large-x expansion E_beta(-x) ~ sum_{k=1..K} (-1)^(k+1) x^-k / Gamma(1 - beta k)."""
-    return math.fsum((-1) ** (k + 1) * x ** (-k) * float(rgamma(1.0 - beta * k))
+def ml_asymptotic(x: float, beta: float, K: int = 6, b: float = 1.0) -> float:
+    """Large-x expansion E_{beta,b}(-x) ~ sum_{k=1..K} (-1)^(k+1) x^-k / Gamma(b - beta k)."""
+    return math.fsum((-1) ** (k + 1) * x ** (-k) * float(rgamma(b - beta * k))
                      for k in range(1, K + 1))
+
+
+def ml2_series_mp(x: float, q: float, b: float, complement: bool = False) -> float:
+    """E_{q,b}(-x) = sum_k (-x)^k / Gamma(q k + b) in mpmath (or 1/Gamma(b) minus it).
+
+    The terms grow to ~exp(x^(1/q)) before they decay, so the working precision is raised by
+    x^(1/q)/ln(10) digits; use for x^(1/q) up to a few hundred (~x^(1/q)/q terms).
+    """
+    import mpmath as mp
+
+    with mp.workdps(40 + int(float(x) ** (1.0 / q) / 2.3)):
+        xm, qm, bm = mp.mpf(x), mp.mpf(q), mp.mpf(b)
+        tail, k, peaked = mp.mpf(0), 1, False
+        while True:  # plain summation; stop once the terms decay below 1e-40 of the sum
+            term = (-xm) ** k / mp.gamma(qm * k + bm)
+            tail += term
+            peaked = peaked or k * q > float(x) ** (1.0 / q) + 2.0
+            if peaked and abs(term) < mp.mpf(10) ** -40 * abs(tail):
+                break
+            k += 1
+        return float(-tail if complement else 1 / mp.gamma(bm) + tail)
 
 
 def ml_spectral(x: float, beta: float) -> float:
@@ -275,6 +297,7 @@ __all__ = [
     "ml_series",
     "ml_asymptotic",
     "ml_spectral",
+    "ml2_series_mp",
     "talbot_R",
     "s_J_hat",
     "carson_modulus",

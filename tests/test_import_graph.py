@@ -37,9 +37,7 @@ LAZY = {
 
 #: Violations known when this test was written, in modules others were changing at the
 #: time (to be fixed, then removed from here): the test fails on any *new* one.
-KNOWN_CYCLES = {
-    ("labqc.materials.base", "labqc.materials.dirichlet"),
-}
+KNOWN_CYCLES: set[tuple[str, str]] = set()
 KNOWN_LOCAL = {
     ("drivers.sim.physics", "labqc.materials"), ("drivers.sim.physics", "labqc.rig"),
     ("drivers.sim.physics", "labqc.solvers"), ("drivers.sim.replay", "labqc.io.h5"),
@@ -64,8 +62,6 @@ KNOWN_LOCAL = {
     ("labqc.identify.workflow", "labqc.materials.registry"),
     ("labqc.identify.workflow", "labqc.rig"), ("labqc.identify.workflow", "labqc.signal"),
     ("labqc.io.csvfile", "labqc.io.h5"), ("labqc.library.lookup", "labqc.library.grid"),
-    ("labqc.materials.base", "labqc.materials.dirichlet"),
-    ("labqc.materials.dirichlet", "labqc.materials.interconversion"),
     ("labqc.materials.models", "labqc.materials.registry"),
     ("labqc.qc.demo", "labqc.acquisition"), ("labqc.qc.demo", "labqc.calibration"),
     ("labqc.qc.demo", "labqc.qc.files"), ("labqc.qc.demo", "labqc.qc.run"),

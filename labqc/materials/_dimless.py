@@ -63,7 +63,7 @@ def chi(x: np.ndarray) -> np.ndarray:
     return out
 
 
-# dimensionless creep compliances E_ref * J(tau x) --------------------------------------------
+# dimensionless creep compliances E_ref * J(tau x) (declared per model in the registry) ------
 def j_pl(x: np.ndarray, beta: float) -> np.ndarray:
     return 1.0 + np.power(x, beta)
 
@@ -74,15 +74,6 @@ def j_srkv(x: np.ndarray, gamma: float) -> np.ndarray:
 
 def j_log(x: np.ndarray, lam: float) -> np.ndarray:
     return 1.0 + lam * np.log1p(x)
-
-
-def j0_dimless(name: str, shape: float) -> float:
-    """E_ref * J(0+) of the fitted models."""
-    return 1.0 - shape if name == "SRKV" else 1.0
-
-
-DIMLESS_J = {"PL": j_pl, "SRKV": j_srkv, "LOG": j_log}
-FLUID = {"PL": True, "SRKV": False, "LOG": True}
 
 
 def sum_exp(x: np.ndarray, amp: np.ndarray, times: np.ndarray, *, creep: bool) -> np.ndarray:

@@ -17,9 +17,15 @@ linear fluid column for PL and LOG. The number of terms per decade is increased 
 max(24, 16 m) points per decade (m terms per decade) over the window and refined around
 its largest peaks, is <= rtol.
 
+What a fit needs to know about a model (E_ref·J(τx) as a function of x and the shape values,
+E_ref·J(0+), fluid or not, the smallest top retardation time) comes from its registry
+declaration (:class:`labqc.materials.registry.ModelInfo`). The *shape values* are the shape
+parameter followed by the model's fixed parameters (``(alpha, q)`` for FZ, ``(beta,)`` for
+PL).
+
 The window is snapped outward to whole half decades of t/tau and the dimensionless fit cached
-(``functools.lru_cache`` keyed by model, shape, snapped window, rtol), so a repeated request
-costs microseconds and a new one a few milliseconds.
+(``functools.lru_cache`` keyed by model, shape values, snapped window, rtol), so a repeated
+request costs microseconds and a new one a few milliseconds.
 """
 
 from __future__ import annotations
@@ -33,14 +39,10 @@ import numpy as np
 from scipy.optimize import nnls
 
 from labqc.errors import LabqcError
-from labqc.materials._dimless import (
-    DIMLESS_J,
-    FLUID,
-    j0_dimless,
-    sum_creep_integral,
-    sum_exp,
-)
-from labqc.materials.base import _time_array
+from labqc.materials._checks import _time_array
+from labqc.materials._dimless import sum_creep_integral, sum_exp
+from labqc.materials.interconversion import dirichlet_to_prony
+from labqc.materials.registry import ModelInfo, model_info
 
 if TYPE_CHECKING:  # pragma: no cover
     from labqc.materials.base import Material
@@ -53,8 +55,6 @@ __all__ = [
 ]
 
 TERMS_PER_DECADE = (1, 2, 3, 4, 6, 8)
-# retardation times always reach x = 10 for the models with an intrinsic time scale
-LAM_TOP = {"PL": 0.0, "SRKV": 10.0, "LOG": 10.0}
 MAX_DECADES = 30.0
 
 
@@ -146,8 +146,6 @@ class DirichletSeries:
 
     def to_prony(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Exact relaxation series (E_inf [Pa], E_i [Pa], tau_i [s]) of this creep series."""
-        from labqc.materials.interconversion import dirichlet_to_prony
-
         return dirichlet_to_prony(self.J0, self.J_i, self.lam_i, self.inv_eta)
 
     def __repr__(self) -> str:
@@ -268,14 +266,40 @@ def fit_dirichlet(
     )
 
 
+def _fitted_model(name: str) -> ModelInfo:
+    """The registry declaration of ``name``, which must declare a dimensionless J to fit."""
+    info = model_info(name)
+    if info.dimless_J is None or info.dimless_J0 is None:
+        raise LabqcError(f"model {info.key} declares no dimensionless creep compliance to fit "
+                         "(dimless_J, dimless_J0); its Dirichlet series must be exact")
+    return info
+
+
+def shape_values(mat: Material) -> tuple[float, ...]:
+    """The shape parameter of ``mat`` followed by its fixed parameters (``(alpha, q)`` for FZ).
+
+    The dimensionless creep compliance of a model depends on these values only.
+    """
+    fixed = model_info(mat.name).fixed
+    return (float(mat.shape), *(float(getattr(mat, f)) for f in fixed))
+
+
+def _as_shape_values(shape) -> tuple[float, ...]:
+    if isinstance(shape, tuple):
+        return tuple(float(v) for v in shape)
+    return (float(shape),)
+
+
 @lru_cache(maxsize=1024)
-def _fit_cached(name: str, shape: float, k_lo: int, k_hi: int, rtol: float) -> DimensionlessFit:
+def _fit_cached(name: str, shape: tuple[float, ...], k_lo: int, k_hi: int,
+                rtol: float) -> DimensionlessFit:
     """Dimensionless fit on [10**(k_lo/2), 10**(k_hi/2)] (x = t/tau, J scaled by E_ref)."""
-    jf = DIMLESS_J[name]
+    info = _fitted_model(name)
+    jf = info.dimless_J
     lo, hi = 10.0 ** (k_lo / 2.0), 10.0 ** (k_hi / 2.0)
     return fit_dirichlet(
-        lambda x: jf(x, shape), j0_dimless(name, shape), lo, hi, rtol, fluid=FLUID[name],
-        lam_top=LAM_TOP[name],
+        lambda x: jf(x, shape), float(info.dimless_J0(shape)), lo, hi, rtol, fluid=info.fluid,
+        lam_top=info.lam_top,
     )
 
 
@@ -338,7 +362,7 @@ def material_dirichlet(mat: Material, t_min, t_max, rtol) -> DirichletSeries:
         return _exact_cached(mat, a, b, r)
     tau = mat.tau
     k_lo, k_hi = snap_window(a / tau, b / tau)
-    fit = _fit_cached(mat.name, float(mat.shape), k_lo, k_hi, r)
+    fit = _fit_cached(mat.name, shape_values(mat), k_lo, k_hi, r)
     E = mat.E_ref
     return DirichletSeries(
         fit.J0 / E,
@@ -364,9 +388,7 @@ R_MAX_DECADES = 24.0
 
 
 @lru_cache(maxsize=256)
-def _relaxation_cached(name: str, shape: float, k_lo: int, k_hi: int):
-    from labqc.materials.interconversion import dirichlet_to_prony
-
+def _relaxation_cached(name: str, shape: tuple[float, ...], k_lo: int, k_hi: int):
     err = None
     for rt in R_FIT_RTOL:
         try:
@@ -380,17 +402,21 @@ def _relaxation_cached(name: str, shape: float, k_lo: int, k_hi: int):
     return float(E_inf), _readonly(E_i), _readonly(tau_i), fit.max_rel_error
 
 
-def relaxation_from_fit(name: str, shape: float, x: np.ndarray) -> np.ndarray:
+def relaxation_from_fit(name: str, shape, x: np.ndarray) -> np.ndarray:
     """Dimensionless relaxation modulus R(tau x)/E_ref of a fitted model at x >= 0.
+
+    ``shape`` is the shape value, or the tuple of shape values (shape parameter, then the
+    fixed parameters; see :func:`shape_values`).
 
     J is fitted (rtol 1e-9, or the tightest of 1e-8..1e-6 reachable) on a window from three
     decades below the smallest positive x (at most 24 decades below the largest) up to the
     largest x, and converted exactly. R(t) depends on J over [0, t] only, and fit errors at
     times far below t affect R(t) in proportion to their duration, so the window suffices.
     """
+    shape = _as_shape_values(shape)
     pos = x[x > 0.0]
     if pos.size == 0:
-        return np.full(x.shape, 1.0 / j0_dimless(name, shape))
+        return np.full(x.shape, 1.0 / float(_fitted_model(name).dimless_J0(shape)))
     x_hi = float(pos.max())
     x_lo = max(float(pos.min()) * 10.0**-R_DECADES_BELOW, x_hi * 10.0**-R_MAX_DECADES)
     if x_lo >= x_hi:
