@@ -292,8 +292,8 @@ def test_known_lists_hold_only_what_is_still_there():
     assert not gone, f"fixed: remove from KNOWN_CYCLES / KNOWN_LOCAL: {gone}"
 
 
-@pytest.mark.xfail(strict=False, reason="cycles and non-lazy local imports remain in modules "
-                   "outside this change: KNOWN_CYCLES, KNOWN_LOCAL")
+@pytest.mark.xfail(strict=False, reason="function-local imports that are not deliberately "
+                   "lazy remain in other modules (KNOWN_LOCAL; no cycle is left)")
 def test_import_graph_is_clean():
     _, edges, local = _graph()
     cycles = _cycles(edges)
