@@ -133,3 +133,18 @@ def test_fit_cache_keyed_by_shape_values():
 def test_fit_needs_a_declared_dimensionless_J():
     with pytest.raises(LabqcError, match="declares no dimensionless creep compliance"):
         dmod._fit_cached("SLS", (0.5,), -2, 2, 1e-4)
+
+
+def test_extra_retardation_times_enter_the_basis():
+    """J = 1 + (1 - e^{-x/l0}) with l0 between the log-spaced times: with l0 in lam_extra the
+    fit is exact (rounding), without it 8 terms per decade leave a visible error."""
+    l0 = 10.0**0.37
+
+    def jf(x):
+        return 1.0 - np.expm1(-x / l0)
+
+    fit = dmod.fit_dirichlet(jf, 1.0, 1e-2, 1e2, 1e-12, fluid=False, lam_extra=(l0,))
+    assert fit.max_rel_error <= 1e-12 and fit.terms_per_decade == 1
+    assert_allclose(fit.lam_i[np.argmax(fit.J_i)], l0, rtol=1e-15)
+    *_, err = dmod._fit_once(jf, 1.0, 1e-2, 1e2, 8, False, 0.0)
+    assert err > 1e-12, f"without the extra time the 8/decade error is {err:.2g}"

@@ -6,13 +6,14 @@ A :class:`DirichletSeries` represents
 
 which the solvers use for O(n K) hereditary integrals with exponential integrators.
 
-Exact representations (Elastic, MX, SLS, PL with beta = 1, Prony) are built in closed form.
-PL, SRKV and LOG are fitted in dimensionless time x = t/tau by non-negative least squares
-(``scipy.optimize.nnls``): log-spaced retardation times from one decade below to one decade
-above the window (for SRKV and LOG at least up to x = 10, where their creep spectrum lives),
-plus one fast term three decades below, which absorbs creep that happens before the window
-(important for small beta), rows weighted by 1/J, J0 fixed to J(0+), and a
-linear fluid column for PL and LOG. The number of terms per decade is increased through
+Exact representations (Elastic, MX, SLS, PL with beta = 1, FZ with q = 1, Prony) are built
+in closed form. PL, SRKV, LOG and FZ are fitted in dimensionless time x = t/tau by
+non-negative least squares (``scipy.optimize.nnls``): log-spaced retardation times from one
+decade below to one decade above the window (for SRKV, LOG and FZ at least up to x = 10,
+where their creep spectrum lives), plus one fast term three decades below, which absorbs
+creep that happens before the window (important for small beta), plus the times a model
+declares for a narrow spectrum (FZ: a cluster around its retardation time), rows weighted by
+1/J, J0 fixed to J(0+), and a linear fluid column for PL and LOG. The number of terms per decade is increased through
 ``(1, 2, 3, 4, 6, 8)`` until the maximum relative error, measured on a log grid with
 max(24, 16 m) points per decade (m terms per decade) over the window and refined around
 its largest peaks, is <= rtol.
@@ -175,11 +176,14 @@ def _check_grid(lo: float, hi: float, m: int) -> np.ndarray:
     return np.logspace(math.log10(lo), math.log10(hi), n)
 
 
-def _fit_once(Jfun, J0: float, lo: float, hi: float, m: int, fluid: bool, lam_top: float):
+def _fit_once(Jfun, J0: float, lo: float, hi: float, m: int, fluid: bool, lam_top: float,
+              lam_extra: tuple[float, ...] = ()):
     dec = math.log10(hi / lo)
     top = max(hi * 10.0, lam_top)
     n_lam = int(round(math.log10(top / (lo / 10.0)) * m)) + 1
     lam = np.concatenate(([lo * 1e-3], (lo / 10.0) * 10.0 ** (np.arange(n_lam) / m)))
+    if lam_extra:
+        lam = np.unique(np.concatenate((lam, np.asarray(lam_extra, dtype=float))))
     n_rows = max(int(math.ceil(dec * max(3 * m, 6))), 4) + 1
     tr = np.logspace(math.log10(lo), math.log10(hi), n_rows)
     Jr = Jfun(tr)
@@ -219,7 +223,8 @@ def _max_rel_error(Jfun, J0, J_i, lam, inv_eta, lo, hi, m) -> float:
 
 
 def fit_dirichlet(
-    Jfun, J0: float, lo: float, hi: float, rtol: float, *, fluid: bool, lam_top: float = 0.0
+    Jfun, J0: float, lo: float, hi: float, rtol: float, *, fluid: bool, lam_top: float = 0.0,
+    lam_extra: tuple[float, ...] = (),
 ):
     """Fit ``J0 + sum J_i (1 - exp(-x/lam_i)) [+ inv_eta x]`` to ``Jfun`` on [lo, hi].
 
@@ -240,6 +245,10 @@ def fit_dirichlet(
         whose creep spectrum sits at its own time scale (SRKV, LOG: around x = 1) needs
         retardation times there even when the window lies far below it, otherwise the
         curvature of J on the window cannot be represented below ~1e-6.
+    lam_extra : tuple of float
+        Retardation times (same unit) always in the basis besides the log-spaced ones: a
+        narrow creep spectrum (FZ near q = 1 concentrates its creep around one time) needs
+        times at its peak, which a log grid with up to 8 per decade misses by ~1e-4.
 
     Returns
     -------
@@ -253,7 +262,7 @@ def fit_dirichlet(
     """
     best = math.inf
     for m in TERMS_PER_DECADE:
-        J_i, lam, inv_eta, err = _fit_once(Jfun, J0, lo, hi, m, fluid, lam_top)
+        J_i, lam, inv_eta, err = _fit_once(Jfun, J0, lo, hi, m, fluid, lam_top, lam_extra)
         best = min(best, err)
         if err <= rtol:
             return DimensionlessFit(
@@ -297,9 +306,10 @@ def _fit_cached(name: str, shape: tuple[float, ...], k_lo: int, k_hi: int,
     info = _fitted_model(name)
     jf = info.dimless_J
     lo, hi = 10.0 ** (k_lo / 2.0), 10.0 ** (k_hi / 2.0)
+    extra = () if info.dimless_lam is None else tuple(float(v) for v in info.dimless_lam(shape))
     return fit_dirichlet(
         lambda x: jf(x, shape), float(info.dimless_J0(shape)), lo, hi, rtol, fluid=info.fluid,
-        lam_top=info.lam_top,
+        lam_top=info.lam_top, lam_extra=extra,
     )
 
 

@@ -174,6 +174,9 @@ class ModelInfo:
         E_ref·J(0+) as a function of the shape values.
     lam_top : float
         Retardation times of the Dirichlet fit reach at least x = lam_top.
+    dimless_lam : callable or None
+        Retardation times x = lam/tau the Dirichlet fit always includes, as a function of the
+        shape values (a narrow creep spectrum the log-spaced times would miss: FZ near q = 1).
     aux : dict of str -> callable
         Auxiliary quantities identification can use as priors, see
         :mod:`labqc.identify.priors`, each as a vectorised function ``(E_ref, shape) ->
@@ -212,6 +215,7 @@ class ModelInfo:
     dimless_J: Any = None
     dimless_J0: Any = None
     lam_top: float = 0.0
+    dimless_lam: Any = None
     aux: dict[str, Any] = field(default_factory=dict)
     aux_advice: str = ""
     library: dict[str, ShapeNodes] = field(default_factory=dict)
