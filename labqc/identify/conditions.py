@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from labqc.errors import LabqcError
-from labqc.rig import Impactor, Specimen, reference_rig
+from labqc.rig import Impactor, Specimen, parse_rig, reference_rig
 
 __all__ = ["RigSetup", "ImpactData", "FEATURES"]
 
@@ -303,8 +303,6 @@ def condition_warnings(setup: RigSetup, meta: dict | None, what: str = "identifi
     if isinstance(cal, dict) and cal.get("rig_toml") and not isinstance(sim, dict):
         # a recorded (not simulated) trace: its stored rig file is the best account of it
         try:
-            from labqc.rig import parse_rig
-
             stored = parse_rig(cal["rig_toml"], source="stored rig")
         except LabqcError:
             stored = None

@@ -20,12 +20,19 @@ from typing import Any
 
 from labqc.errors import LabqcError
 from labqc.identify.conditions import ImpactData, RigSetup, condition_warnings
+from labqc.identify.creep import identify_creep
 from labqc.identify.library_id import LibrarySettings, identify_library
 from labqc.identify.models import model_spec
 from labqc.identify.priors import Prior
+from labqc.identify.records import read_creep, read_relaxation
 from labqc.identify.refinement import RefineSettings, refine
+from labqc.identify.relaxation import identify_relaxation
 from labqc.identify.result import Identification
 from labqc.identify.verification import VerificationThresholds, verify
+from labqc.io import read_trace
+from labqc.materials.registry import model_info
+from labqc.rig import load_rig, parse_rig
+from labqc.signal import AnalysisSettings, RigParams, analyse_impact
 
 __all__ = ["identify", "identify_traces", "impact_from_trace", "aux_priors",
            "priors_from_spec", "TracesIdentification", "DEFAULT_REL_STD_AUX"]
@@ -44,8 +51,6 @@ def impact_from_trace(trace, rig=None, *, settings=None, label: str = "", **opti
     (e.g. ``M``, ``R``, ``surface_position``). A trace that cannot be analysed raises a
     :class:`LabqcError` naming it.
     """
-    from labqc.signal import analyse_impact
-
     name = label or str((getattr(trace, "meta", {}) or {}).get("source", "trace"))
     try:
         kin = analyse_impact(trace, rig, settings, **options)
@@ -214,8 +219,6 @@ def _stored_rig(trace):
     """The rig file stored in an acquired ``.h5`` trace, with its source, or (None, None)."""
     cal = (trace.meta or {}).get("calibration")
     if isinstance(cal, dict) and cal.get("rig_toml"):
-        from labqc.rig import parse_rig
-
         src = f"{trace.meta.get('source', 'trace')} (stored)"
         return parse_rig(cal["rig_toml"], source=src), src
     return None, None
@@ -263,12 +266,6 @@ def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] |
         Values of the model's fixed parameters (e.g. ``{"q": 0.5}`` for FZ), as
         :func:`identify`.
     """
-    from labqc.identify.creep import identify_creep
-    from labqc.identify.records import read_creep, read_relaxation
-    from labqc.identify.relaxation import identify_relaxation
-    from labqc.io import read_trace
-    from labqc.signal import AnalysisSettings, RigParams
-
     paths = [t for t in traces]
     if not paths:
         raise LabqcError("no trace to identify from")
@@ -276,8 +273,6 @@ def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] |
     names = [str(t) if isinstance(t, str | Path) else str(t.meta.get("source", "trace"))
              for t in paths]
     if rig is not None and not hasattr(rig, "impactor"):
-        from labqc.rig import load_rig
-
         rig_obj, rig_source = load_rig(rig), str(rig)
     elif rig is not None:
         rig_obj, rig_source = rig, rig.source or "rig"
@@ -324,8 +319,6 @@ def _fmt_param(name: str, value: float, std: float, interval, unit: str) -> str:
 
 def report_lines(res) -> list[str]:
     """The text ``labqc identify`` prints for an :class:`Identification` (one line each)."""
-    from labqc.materials.registry import model_info
-
     units = model_info(res.model).units
     n = len(res.provenance.get("inputs", {}).get("impacts", ())) or 1
     out = [f"model       {res.model} ({res.method}; {n} impact{'s' if n > 1 else ''}, "

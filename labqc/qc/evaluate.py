@@ -36,7 +36,9 @@ from labqc.qc.result import Check, ImpactRecord, LotResult, SpecimenResult, disp
 from labqc.qc.spc import describe
 from labqc.qc.spec import MEASURED_QUANTITIES, Band, ProductSpec, load_spec
 from labqc.qc.tasks import analyse_file, identify_specimen, run_tasks, warm_up
-from labqc.rig import reference_rig
+from labqc.identify.conditions import RigSetup, condition_warnings
+from labqc.rig import load_rig, reference_rig
+from labqc.signal import AnalysisSettings
 
 __all__ = ["evaluate_lot", "check_band", "software_versions"]
 
@@ -175,8 +177,6 @@ def _setup(spec: ProductSpec, impacts: tuple[ImpactRecord, ...]) -> dict[str, An
 
 def _condition_notes(setup: dict[str, Any], impacts) -> list[str]:
     """Where the identification's assumed test differs from what the traces record."""
-    from labqc.identify.conditions import RigSetup, condition_warnings
-
     rs = RigSetup(**setup)
     notes: list[str] = []
     for r in impacts:
@@ -238,13 +238,9 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
     lot: LotInput = discover_lot(lot_dir, lot_id=lot_id, operator=operator)
     rig_text = rig_source = None
     if rig is not None:
-        from labqc.calibration import load_rig
-
         cal = load_rig(rig)  # validate now: a bad rig file is the run's error, not a trace's
         rig_text, rig_source = cal.text, str(rig)
     if analysis_settings:
-        from labqc.signal import AnalysisSettings
-
         try:
             AnalysisSettings(**analysis_settings)
         except TypeError as exc:
@@ -475,8 +471,6 @@ def _provenance(spec, lot, impacts, specimens, setup, backend, n_workers, timing
         if idn is not None:
             curves = (idn.provenance or {}).get("curves")
             break
-    from labqc.signal import AnalysisSettings
-
     return {
         "software": software_versions(),
         "command": " ".join(sys.argv) if sys.argv and sys.argv[0] else "",

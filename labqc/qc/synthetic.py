@@ -14,6 +14,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from labqc.io import write_trace
+from labqc.materials import material
+from labqc.rig import parse_rig, reference_rig
+from labqc.signal import STANDARD_GRAVITY
+from labqc.signal.synthetic import ContactHistory, synthetic_trace
+from labqc.solvers import Specimen, simulate
+
 __all__ = ["write_synthetic_lot", "simulate_features"]
 
 
@@ -25,11 +32,6 @@ def simulate_features(model: str, params: dict[str, float], V: float, *,
     energy_return (SI; energy_return in %, peak_g in g).
 
     R, M, friction and the impactor profile ``shape`` default to the reference rig's."""
-    from labqc.materials import material
-    from labqc.rig import reference_rig
-    from labqc.signal import STANDARD_GRAVITY
-    from labqc.solvers import Specimen, simulate
-
     imp = reference_rig().impactor.at(V)
     imp = replace(imp, **{k: v for k, v in (("R", R), ("M", M), ("friction", friction),
                                             ("shape", shape)) if v is not None})
@@ -70,12 +72,7 @@ def write_synthetic_lot(folder: str | Path, specimens: dict[str, dict[str, float
     -------
     list of Path
     """
-    from labqc.calibration import parse_rig
-    from labqc.io import write_trace
-    from labqc.materials import material
     from labqc.qc.demo import DEMO_RIG_TOML
-    from labqc.signal.synthetic import ContactHistory, synthetic_trace
-    from labqc.solvers import Specimen, simulate
 
     text = rig_toml or DEMO_RIG_TOML
     rig = parse_rig(text, source="synthetic rig")
