@@ -182,8 +182,10 @@ def _fit_once(Jfun, J0: float, lo: float, hi: float, m: int, fluid: bool, lam_to
     top = max(hi * 10.0, lam_top)
     n_lam = int(round(math.log10(top / (lo / 10.0)) * m)) + 1
     lam = np.concatenate(([lo * 1e-3], (lo / 10.0) * 10.0 ** (np.arange(n_lam) / m)))
-    if lam_extra:
-        lam = np.unique(np.concatenate((lam, np.asarray(lam_extra, dtype=float))))
+    if lam_extra:  # within 3 decades of the basis (beyond, a column is ~0 or ~1 on the window)
+        ex = np.asarray(lam_extra, dtype=float)
+        ex = ex[(ex >= lo * 1e-6) & (ex <= top * 1e3)]
+        lam = np.unique(np.concatenate((lam, ex)))
     n_rows = max(int(math.ceil(dec * max(3 * m, 6))), 4) + 1
     tr = np.logspace(math.log10(lo), math.log10(hi), n_rows)
     Jr = Jfun(tr)
