@@ -12,6 +12,8 @@ code:
   closed-form Laplace transforms (thesis B.33, B.41, B.44), instead of fit + interconversion.
 * ``carson_modulus``: R* = 1/(i w J_hat(i w)) by quadrature of the closed-form J continued to
   the complex ray arg t = -pi/4 (no special functions, unlike thesis B.36-B.48).
+* ``fourier_modulus``: R* = R(inf) + i w int_0^inf (R(t) - R(inf)) e^{-i w t} dt by QUADPACK
+  (graded panels, then the Fourier-integral routine QAWF for the tail) of a real R(t).
 * ``convolution_identity``: int_0^t R(t-s) J(s) ds / t by graded Gauss-Legendre quadrature.
 * ``prony_retardation_times``: roots of the polynomial numerator of s R_hat(s) by numpy.roots.
 """
@@ -234,6 +236,34 @@ def carson_modulus(Jc, omega: float, phi: float = math.pi / 4) -> complex:
     return 1.0 / (1j * rot * complex(vals[0], vals[1]))
 
 
+def fourier_modulus(R, R_inf: float, omega: float) -> complex:
+    """R*(w) = R_inf + i w int_0^inf g(t) e^{-i w t} dt, g = R - R_inf, by quadrature.
+
+    For a relaxation modulus decaying monotonically to R_inf (slowly, e.g. algebraically):
+    [0, T] (T = 4 periods) on panels graded geometrically toward t = 0 (where g may have a
+    cusp), the tail [T, inf) by QUADPACK's QAWF (cos/sin weights, cycle-wise extrapolation).
+    """
+    def g(t):
+        return float(R(t)) - R_inf
+
+    T = 8.0 * math.pi / omega
+    edges = [0.0] + [T * 10.0**k for k in range(-12, 0)] + [T]
+    parts = {"cos": [], "sin": []}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IntegrationWarning)
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            parts["cos"].append(quad(lambda t: g(t) * math.cos(omega * t), a, b, epsabs=0.0,
+                                     epsrel=1e-13, limit=400)[0])
+            parts["sin"].append(quad(lambda t: g(t) * math.sin(omega * t), a, b, epsabs=0.0,
+                                     epsrel=1e-13, limit=400)[0])
+        scale = abs(g(0.0)) / omega
+        for w in ("cos", "sin"):
+            parts[w].append(quad(g, T, np.inf, weight=w, wvar=omega, epsabs=1e-15 * scale,
+                                 limlst=200)[0])
+    c, s = math.fsum(parts["cos"]), math.fsum(parts["sin"])
+    return complex(R_inf + omega * s, omega * c)
+
+
 # ---------------------------------------------------------------------------------------------
 # convolution identity by graded Gauss-Legendre quadrature
 # ---------------------------------------------------------------------------------------------
@@ -301,6 +331,7 @@ __all__ = [
     "talbot_R",
     "s_J_hat",
     "carson_modulus",
+    "fourier_modulus",
     "complex_J",
     "convolution_identity",
     "prony_retardation_times",

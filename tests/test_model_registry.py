@@ -81,7 +81,10 @@ def _old_quick_grid() -> GridSpec:
 def _builtin_only(grid: GridSpec) -> GridSpec:
     """The grid's tables of the five built-in models (models registered later add tables)."""
     sub = grid.select(models=[m for m in BUILTIN if any(t.model == m for t in grid.tables)])
-    return GridSpec(grid.name, sub.tables, grid.description)
+    # the default grid's description counts its models ("..., all six models")
+    head, sep, _ = grid.description.rpartition(", all ")
+    desc = f"{head}, all five models" if sep else grid.description
+    return GridSpec(grid.name, sub.tables, desc)
 
 
 def test_default_grid_is_bit_identical_to_the_explicit_arithmetic():

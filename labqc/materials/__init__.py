@@ -1,16 +1,17 @@
 """Linear viscoelastic creep laws: J, int J, R(t), R*(omega), tan delta, Dirichlet series.
 
 Models ``Maxwell`` (MX), ``SLS``, ``PowerLaw`` (PL), ``SRKV``, ``LogCreep`` (LOG), ``Prony``,
-``Elastic`` and the factory ``material(name, **params)``; ``DirichletSeries`` (creep series
-with a measured error bound); ``mittag_leffler``; exact Prony <-> Dirichlet interconversion.
+``Elastic``, ``FractionalZener`` (FZ) and the factory ``material(name, **params)``;
+``DirichletSeries`` (creep series with a measured error bound); ``mittag_leffler``; exact
+Prony <-> Dirichlet interconversion.
 """
 
 from labqc.materials.base import Material
 from labqc.materials.dirichlet import TERMS_PER_DECADE, DirichletSeries, fit_dirichlet
+from labqc.materials.fractional import FractionalZener
 from labqc.materials.interconversion import dirichlet_to_prony, prony_to_dirichlet
 from labqc.materials.mittag_leffler import mittag_leffler
 from labqc.materials.models import (
-    MODEL_NAMES,
     SLS,
     SRKV,
     Elastic,
@@ -20,6 +21,7 @@ from labqc.materials.models import (
     Prony,
     material,
 )
+from labqc.materials.registry import registered_models as _registered_models
 
 __all__ = [
     "Material",
@@ -30,6 +32,7 @@ __all__ = [
     "LogCreep",
     "Prony",
     "Elastic",
+    "FractionalZener",
     "material",
     "MODEL_NAMES",
     "DirichletSeries",
@@ -39,3 +42,10 @@ __all__ = [
     "prony_to_dirichlet",
     "dirichlet_to_prony",
 ]
+
+
+def __getattr__(name: str):
+    # MODEL_NAMES follows the registry (models registered after this import included)
+    if name == "MODEL_NAMES":
+        return _registered_models()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
