@@ -16,7 +16,16 @@ the relaxation times). The residue of the transform at a root x is 1 / (x g'(x))
   E_i = 1/(tau g'(tau)), E_inf = 1/(J0 + sum J_k) when inv_eta = 0, else 0.
 
 Roots are found by a vectorised bisection in log(distance from the nearest pole), so a root that
-sits very close to a pole keeps full relative accuracy in that distance.
+sits very close to a pole keeps full relative accuracy in that distance. g is evaluated as
+
+    g(x) = K(x) + c1 x - sum_{theta_i <= x} a_i/(x - theta_i)
+                       + sum_{theta_i > x} w_i x/(theta_i - x),    w_i = a_i/theta_i,
+
+(using a/(theta - x) = w + w x/(theta - x) for the poles above x), where K(x) = c0 +
+sum_{theta_i > x} w_i is summed from terms of one sign: from c0 = E_inf >= 0 for R -> J, and
+as g(0) - sum_{theta_i <= x} w_i with g(0) = -J0 for J -> R. The textbook form instead
+cancels c0 = -(J0 + sum J_k) against the term of a far retardation time (a nearly fluid solid
+has J_k ~ 1/E_inf there), which cost up to ~1e-8 in the recovered strengths.
 """
 
 from __future__ import annotations
@@ -45,23 +54,37 @@ def _merge(amp: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return amp, times
 
 
-def _g(c0, c1, a, theta, anchor, sgn, d):
-    """g at x = anchor + sgn*d for each root candidate, plus the pole differences."""
+def _g(c0, g0, c1, a, w, theta, anchor, sgn, d):
+    """g at x = anchor + sgn*d for each root candidate, plus the pole differences x - theta
+    (the cancellation-free form of the module docstring)."""
     diff = (anchor[:, None] - theta[None, :]) + (sgn * d)[:, None]
     x = anchor + sgn * d
-    return c0 + c1 * x - (a[None, :] / diff).sum(axis=1), diff
+    above = diff < 0.0
+    if c0 >= 0.0:
+        K = c0 + np.where(above, w[None, :], 0.0).sum(axis=1)
+    else:
+        K = g0 - np.where(above, 0.0, w[None, :]).sum(axis=1)
+    terms = np.where(above, -w[None, :] * x[:, None], -a[None, :]) / diff
+    return K + c1 * x + terms.sum(axis=1), diff
+
+
+def _g1(c0, g0, c1, a, w, theta, x: float) -> float:
+    """g at one point x (not at a pole)."""
+    one = np.array([float(x)])
+    return float(_g(c0, g0, c1, a, w, theta, one, np.ones(1), np.zeros(1))[0][0])
 
 
 def _interlaced_roots(
-    c0: float, c1: float, a: np.ndarray, theta: np.ndarray
+    c0: float, g0: float, c1: float, a: np.ndarray, theta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Positive roots of ``g`` and ``g'`` there (see the module docstring)."""
+    """Positive roots of ``g`` and ``g'`` there (see the module docstring); ``g0`` = g(0)."""
     n = theta.size
+    w = a / theta
     anchors, sgns, dmax = [], [], []
 
     def add_bounded(lo: float, hi: float) -> None:
         mid = 0.5 * (lo + hi)
-        gm = c0 + c1 * mid - np.sum(a / (mid - theta))
+        gm = _g1(c0, g0, c1, a, w, theta, mid)
         if gm > 0.0:  # root in (lo, mid]: measure from the lower end
             anchors.append(lo)
             sgns.append(1.0)
@@ -71,7 +94,7 @@ def _interlaced_roots(
             sgns.append(-1.0)
             dmax.append(hi - mid)
 
-    if c0 + np.sum(a / theta) < 0.0:  # g(0) < 0: a root below the smallest pole
+    if g0 < 0.0:  # a root below the smallest pole
         add_bounded(0.0, float(theta[0]))
     for k in range(n - 1):
         add_bounded(float(theta[k]), float(theta[k + 1]))
@@ -79,7 +102,8 @@ def _interlaced_roots(
         top = float(theta[-1])
         d = top
         for _ in range(4000):
-            if c0 + c1 * (top + d) - np.sum(a / ((top - theta) + d)) > 0.0:
+            gv, _ = _g(c0, g0, c1, a, w, theta, np.array([top]), np.ones(1), np.array([d]))
+            if gv[0] > 0.0:
                 break
             d *= 2.0
         else:  # pragma: no cover - needs an absurd dynamic range
@@ -93,12 +117,12 @@ def _interlaced_roots(
     lo = hi - _LOG_SPAN
     for _ in range(_ITER):
         um = 0.5 * (lo + hi)
-        gv, _ = _g(c0, c1, a, theta, anchor, sgn, np.exp(um))
+        gv, _ = _g(c0, g0, c1, a, w, theta, anchor, sgn, np.exp(um))
         below = sgn * gv > 0.0  # root at a smaller distance than exp(um)
         hi = np.where(below, um, hi)
         lo = np.where(below, lo, um)
     d = np.exp(0.5 * (lo + hi))
-    _, diff = _g(c0, c1, a, theta, anchor, sgn, d)
+    _, diff = _g(c0, g0, c1, a, w, theta, anchor, sgn, d)
     roots = anchor + sgn * d
     gprime = c1 + (a[None, :] / diff**2).sum(axis=1)
     order = np.argsort(roots)
@@ -135,7 +159,7 @@ def prony_to_dirichlet(E_inf: float, E_i, tau_i) -> tuple[float, np.ndarray, np.
     J0 = 1.0 / E0
     if tau.size == 0:
         return J0, np.zeros(0), np.zeros(0), 0.0
-    lam, gp = _interlaced_roots(float(E_inf), 0.0, E * tau, tau)
+    lam, gp = _interlaced_roots(float(E_inf), E0, 0.0, E * tau, tau)
     J_k = 1.0 / (lam * gp)
     inv_eta = 1.0 / float(np.sum(E * tau)) if E_inf == 0.0 else 0.0
     return J0, J_k, lam, inv_eta
@@ -172,7 +196,7 @@ def dirichlet_to_prony(J0: float, J_k, lam_k, inv_eta: float = 0.0):
         if inv_eta > 0.0:  # Maxwell: R = E exp(-t/tau), tau = J0/inv_eta
             return 0.0, np.array([1.0 / J0]), np.array([J0 / inv_eta])
         return 1.0 / J0, np.zeros(0), np.zeros(0)
-    tau, gp = _interlaced_roots(-J_inf, float(inv_eta), Jk * lam, lam)
+    tau, gp = _interlaced_roots(-J_inf, -float(J0), float(inv_eta), Jk * lam, lam)
     E_i = 1.0 / (tau * gp)
     E_inf = 1.0 / J_inf if inv_eta == 0.0 else 0.0
     return E_inf, E_i, tau
