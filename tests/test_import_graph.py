@@ -17,8 +17,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("labqc", "drivers")
 
@@ -33,41 +31,14 @@ LAZY = {
     ("*", "labqc.fe"): "FE stack: finite specimens only",
     ("*", "drivers.sim"): "the simulated rig, for sim:// ports only",
     ("labqc.cli", "*"): "each command imports its stage when it runs: labqc --help stays fast",
+    ("*", "labqc.signal._kernels"): "numba kernels: loaded (or compiled) on first use only",
+    ("labqc.io.csvfile", "labqc.io.h5"): "h5py: a CSV trace never needs it",
 }
 
 #: Violations known when this test was written, in modules others were changing at the
 #: time (to be fixed, then removed from here): the test fails on any *new* one.
 KNOWN_CYCLES: set[tuple[str, str]] = set()
-KNOWN_LOCAL = {
-    ("drivers.sim.physics", "labqc.materials"), ("drivers.sim.physics", "labqc.rig"),
-    ("drivers.sim.physics", "labqc.solvers"), ("drivers.sim.replay", "labqc.io.h5"),
-    ("drivers.sim.rig", "labqc.calibration"), ("labqc.acquisition", "labqc.rig"),
-    ("labqc.acquisition.run", "drivers.errors"), ("labqc.acquisition.run", "drivers.registry"),
-    ("labqc.acquisition.run", "labqc.io.h5"), ("labqc.acquisition.shot", "drivers.errors"),
-    ("labqc.acquisition.shot", "drivers.launcher"), ("labqc.acquisition.shot", "labqc.io.h5"),
-    ("labqc.design.curves", "labqc.library"), ("labqc.design.curves", "labqc.solvers"),
-    ("labqc.identify.curves", "labqc.library"),
-    ("labqc.identify.curves", "labqc.library.builder"),
-    ("labqc.identify.curves", "labqc.library.grid"),
-    ("labqc.identify.curves", "labqc.library.interp"),
-    ("labqc.identify.models", "labqc.materials"),
-    ("labqc.identify.records", "labqc.io.csvfile"),
-    ("labqc.identify.relaxation", "labqc.solvers.hertz"),
-    ("labqc.identify.result", "labqc.identify.models"),
-    ("labqc.identify.verification", "labqc.solvers"), ("labqc.io.csvfile", "labqc.io.h5"),
-    ("labqc.library.lookup", "labqc.library.grid"),
-    ("labqc.materials.models", "labqc.materials.registry"),
-    ("labqc.qc.demo", "labqc.acquisition"), ("labqc.qc.demo", "labqc.calibration"),
-    ("labqc.qc.demo", "labqc.qc.files"), ("labqc.qc.demo", "labqc.qc.run"),
-    ("labqc.qc.tasks", "labqc.calibration"), ("labqc.qc.tasks", "labqc.identify"),
-    ("labqc.qc.tasks", "labqc.identify.verification"),
-    ("labqc.qc.tasks", "labqc.identify.workflow"), ("labqc.qc.tasks", "labqc.io"),
-    ("labqc.qc.tasks", "labqc.library"), ("labqc.qc.tasks", "labqc.materials"),
-    ("labqc.qc.tasks", "labqc.signal"), ("labqc.qc.tasks", "labqc.signal.synthetic"),
-    ("labqc.qc.tasks", "labqc.solvers"), ("labqc.report.pages", "labqc.library"),
-    ("labqc.signal.smoothing", "labqc.signal._kernels"),
-    ("labqc.signal.window", "labqc.signal.smoothing"),
-}
+KNOWN_LOCAL: set[tuple[str, str]] = set()
 
 
 # ---------------------------------------------------------------------------- the graph
@@ -279,8 +250,6 @@ def test_known_lists_hold_only_what_is_still_there():
     assert not gone, f"fixed: remove from KNOWN_CYCLES / KNOWN_LOCAL: {gone}"
 
 
-@pytest.mark.xfail(strict=False, reason="function-local imports that are not deliberately "
-                   "lazy remain in other modules (KNOWN_LOCAL; no cycle is left)")
 def test_import_graph_is_clean():
     _, edges, local = _graph()
     cycles = _cycles(edges)

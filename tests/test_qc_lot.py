@@ -100,12 +100,12 @@ def _flat_trace(path):
 
 
 def test_bad_traces_are_reported_not_fatal(tmp_path, nominal, monkeypatch):
-    import labqc.identify
+    import labqc.qc.tasks
 
     def no_identification(*a, **k):
         raise AssertionError("a measured-quantity spec must not run identification")
 
-    monkeypatch.setattr(labqc.identify, "identify", no_identification)
+    monkeypatch.setattr(labqc.qc.tasks, "identify", no_identification)  # where tasks look it up
     lot = tmp_path / "lot-B"
     write_synthetic_lot(lot, {"S1": NOMINAL, "S2": NOMINAL}, velocities=(0.28, 0.29))
     good = lot / "S1_2.h5"
@@ -249,12 +249,12 @@ def test_csv_traces_need_the_rig_for_the_calibrated_onset(tmp_path, nominal):
 
 
 def test_identification_failure_is_incomplete_not_fatal(tiny_lot, nominal, monkeypatch):
-    import labqc.identify
+    import labqc.qc.tasks
 
     def broken(*a, **k):
         raise LabqcError("outside the library range (test)")
 
-    monkeypatch.setattr(labqc.identify, "identify", broken)
+    monkeypatch.setattr(labqc.qc.tasks, "identify", broken)
     spec = parse_spec(spec_text(nominal, identified=True, specimens=2, impacts=2))
     res = evaluate_lot(tiny_lot, spec, workers=1)
     assert res.verdict == "incomplete"

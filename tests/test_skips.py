@@ -83,7 +83,11 @@ def test_qc_overlays_reuse_the_verification_simulations(traces, monkeypatch):
         n["sim"] += 1
         return orig(*a, **k)
 
-    monkeypatch.setattr(solvers, "simulate", counting)
+    # patched where it is looked up: the verification's and the overlays' simulations
+    import labqc.identify.verification as verification
+
+    monkeypatch.setattr(verification, "simulate", counting)
+    monkeypatch.setattr(tasks, "simulate", counting)
     aux = {"Y_Pa": 165e3, "Y_rel_std": 0.02}
     monkeypatch.setattr(tasks, "REUSE_VERIFICATION_SIMULATIONS", False)
     before = tasks.identify_specimen("S1", impacts, "SRKV", _setup(), aux)
@@ -160,9 +164,9 @@ def test_warm_up_loads_what_the_tasks_need_and_never_raises(monkeypatch):
 
         monkeypatch.setattr(mod, name, f)
 
-    spy(signal, "analyse_impact")
-    spy(solvers, "simulate")
-    spy(library, "load_library")
+    spy(tasks, "analyse_impact")  # the names as warm_up looks them up
+    spy(tasks, "simulate")
+    spy(tasks, "load_library")
     assert tasks.warm_up({"setup": {"R": 0.025, "M": 6.28}, "library": None}) > 0.0
     # a synthetic impact analysed (signal kernels), the library loaded, and the
     # identification's specimen simulated (its solver kernels / FE compliance)

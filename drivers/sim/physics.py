@@ -1,7 +1,6 @@
 """Physics of the simulated rig: launch, rail friction, impact on a foam, rebound.
 
 The sled's path is built in pieces, with times measured from the FIRE command:
-
 1. at rest at ``x_rest`` until the valve opens ``latency`` seconds after FIRE;
 2. pushed by the air over a ``stroke`` with constant acceleration, to the launch speed ``V_L``;
 3. free run against the constant rail friction ``F_f`` (deceleration ``F_f/M``) to the specimen
@@ -23,6 +22,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from labqc.materials import material
+from labqc.rig import reference_rig
+from labqc.solvers import Impactor, Specimen, simulate
 
 __all__ = [
     "ContactPath",
@@ -37,8 +39,6 @@ __all__ = [
 
 def _ref(attr: str):
     def get():
-        from labqc.rig import reference_rig
-
         return getattr(reference_rig().impactor, attr)
 
     return get
@@ -209,8 +209,6 @@ def hertz_contact(phys: RigPhysics) -> ContactPath:
 @functools.lru_cache(maxsize=32)
 def solver_contact(phys: RigPhysics) -> ContactPath:
     """Viscoelastic contact from ``labqc.solvers.simulate`` (the lead's impact solver)."""
-    from labqc.materials import material
-    from labqc.solvers import Impactor, Specimen, simulate
 
     mat = material(phys.foam, **phys.params)
     spec = Specimen(base=phys.base).with_changes(

@@ -21,6 +21,7 @@ import numpy as np
 
 from drivers.sim.launcher import LauncherEmulator
 from drivers.sim.sensor import MeasurementSource, SensorEmulator
+from labqc.io.h5 import read_record_h5
 
 __all__ = ["ReplayRig", "attach", "detach", "parse_replay_url"]
 
@@ -111,8 +112,6 @@ class ReplayRig:
     """The recorded shot behind one pair of ``replay://`` ports."""
 
     def __init__(self, path: str, speed: float):
-        from labqc.io.h5 import read_record_h5
-
         rec = read_record_h5(path)
         if "distance" not in rec.raw:
             raise ValueError(f"{path} holds no raw sensor data (/raw/distance); only acquired "

@@ -3,7 +3,6 @@
 ``sim://laser?...`` and ``sim://launcher?...`` ports with the same query share one
 :class:`SimRig` (FIRE on the launcher starts the shot the laser sees). URL options (all
 optional; SI units):
-
 =================  ===========================================================================
 ``calib``          rig calibration file (default ``calibration/rig-reference.toml``): M, R,
                    friction, impactor profile, nominal velocity, sensor model, measuring
@@ -52,6 +51,7 @@ from drivers.optoncdt.codec import RAW_MAX, m_to_counts
 from drivers.sim.launcher import LauncherEmulator
 from drivers.sim.physics import CONTACT_FUNCTIONS, RigPhysics, Trajectory
 from drivers.sim.sensor import Faults, MeasurementSource, SensorEmulator
+from labqc.calibration import load_rig, reference_rig_path
 
 __all__ = ["SimConfig", "SimRig", "attach", "detach", "parse_sim_url", "ILD1420_RATES_HZ"]
 
@@ -212,8 +212,6 @@ class SimRig:
     """The shared state behind one set of ``sim://`` ports."""
 
     def __init__(self, config: SimConfig):
-        from labqc.calibration import load_rig, reference_rig_path
-
         self.config = config
         cal = load_rig(config.get("calib") or reference_rig_path())
         self.calibration = cal

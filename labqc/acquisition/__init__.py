@@ -15,6 +15,7 @@ from labqc.acquisition.quicklook import detect_contact, quicklook
 from labqc.acquisition.result import AcquisitionResult
 from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
 from labqc.acquisition.run import acquire, sensor_driver
+from labqc.rig import reference_rig
 
 __all__ = [
     "AcquisitionSettings",
@@ -31,8 +32,6 @@ __all__ = [
 def __getattr__(name: str):
     if name == "COUNTER_MOD":  # deprecated: the counter belongs to the sensor's driver
         import warnings
-
-        from labqc.rig import reference_rig
 
         warnings.warn("labqc.acquisition.COUNTER_MOD is deprecated; use the sensor driver's "
                       "counter_modulus (drivers.registry.driver_for(model).counter_modulus)",

@@ -24,6 +24,9 @@ from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
 from labqc.acquisition.shot import Interrupted, Shot
 from labqc.errors import LabqcError
 from labqc.rig import Rig, load_rig
+from drivers.errors import DriverError
+from drivers.registry import driver_for
+from labqc.io.h5 import read_record_h5, set_root_attrs
 
 __all__ = ["acquire", "sensor_driver"]
 
@@ -36,8 +39,6 @@ def sensor_driver(rig: Rig) -> type:
     AcquisitionError
         No driver serves the model.
     """
-    from drivers.errors import DriverError
-    from drivers.registry import driver_for
 
     try:
         return driver_for(rig.sensor.model)
@@ -120,7 +121,6 @@ def acquire(port: str, rig: Rig | str | Path, out: str | Path, *,
 
 def _result(out: Path, rig, shot, end_reason: str, info, figure: bool) -> AcquisitionResult:
     """Read the finished file back, add the quick look, sum up."""
-    from labqc.io.h5 import read_record_h5, set_root_attrs
 
     rec = read_record_h5(out)
     contact = detect_contact(rec.time, rec.position, rec.valid, rig.sensor.surface_position)

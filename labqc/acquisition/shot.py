@@ -20,6 +20,9 @@ from labqc.acquisition.check import check_identity
 from labqc.acquisition.convert import Converter, cat_blocks, slice_block
 from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
 from labqc.acquisition.stop import StopRule
+from drivers.errors import DriverError
+from drivers.launcher import Launcher
+from labqc.io.h5 import TraceWriter
 
 __all__ = ["Shot", "Interrupted"]
 
@@ -43,8 +46,6 @@ class Shot:
     # ---------------------------------------------------------------- before FIRE
     def connect(self, launcher: str | None):
         """Identify and check the sensor, configure it, open and arm the launcher."""
-        from drivers.errors import DriverError
-        from drivers.launcher import Launcher
 
         try:
             info = self.sensor.identify()
@@ -62,7 +63,6 @@ class Shot:
     def open_file(self, out: Path, attrs: dict[str, Any], info, outputs: list[str],
                   ln_idn: dict[str, str]) -> None:
         """Create the trace file with what is known before the first sample."""
-        from labqc.io.h5 import TraceWriter
 
         extra = set(outputs[1:])
         self.conv = Converter(self.sensor, self.rig, "COUNTER" in extra)
@@ -117,8 +117,6 @@ class Shot:
     def record(self, pre: dict[str, np.ndarray], x_rest: float) -> str:
         """Fire, write the pre-trigger buffer (its end is t = 0), record until the stop
         rule says so, stop the devices, finish the file as complete; the end reason."""
-        from drivers.errors import DriverError
-
         seq0 = int(pre["seq"][-1]) + 1  # t = 0: the measurement after the pre-trigger buffer
         wall_fire = time.time()
         try:
@@ -149,8 +147,6 @@ class Shot:
     def _record_until_stop(self, seq0: int, rule: StopRule) -> tuple[int, dict[str, int]]:
         """Convert, cut and write chunks until the stop rule cuts one; the number of samples
         written and the decoder's statistics (``resyncs``, ``discarded_bytes``)."""
-        from drivers.errors import DriverError
-
         stall = self.settings.stall_timeout_s
         n_post = n_resyncs = n_discarded = 0
         chunks = self._read(lambda: Interrupted(f"the sensor went silent for {stall:g} s"))
@@ -182,8 +178,6 @@ class Shot:
 
     def _stop_devices(self) -> list[dict[str, Any]]:
         """Stop the stream, make the launcher SAFE; its events. Failures are logged."""
-        from drivers.errors import DriverError
-
         try:
             self.sensor.stop_stream()
         except DriverError as exc:

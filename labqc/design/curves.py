@@ -33,6 +33,8 @@ from labqc.library.groups import (
     thickness_for_chi,
 )
 from labqc.materials.registry import model_info
+from labqc.library import load_library
+from labqc.solvers import Impactor, Specimen, simulate
 
 __all__ = [
     "SOURCES",
@@ -258,8 +260,6 @@ class SimulatedCurves(MasterCurves):
         return self._cache[key]
 
     def _simulate(self, x: float, tol: float) -> tuple[float, float, float]:
-        from labqc.solvers import Impactor, Specimen, simulate
-
         r = self.rig
         mat = material_for(self.model, self.shape, x, R=r["R"], M=r["M"], V=r["V"],
                            E_ref=r["E_ref"], nu=self.nu, fixed=self.fixed)
@@ -395,8 +395,6 @@ def master_curves(model: str, shape=None, *, chi: float = 0.0, nu: float = 0.0,
     if source == "simulate":
         return SimulatedCurves(model, shape, chi=chi, nu=nu, base=base, tol=tol, fixed=fixed)
     try:
-        from labqc.library import load_library
-
         lib = library if hasattr(library, "lookup") else load_library(library)
         curves = LibraryCurves(lib, model, shape, chi=chi, nu=nu, base=base, fixed=fixed)
     except (LabqcError, ImportError, OSError) as exc:

@@ -2,7 +2,6 @@
 
 A *curve source* evaluates the dimensionless responses of a model at (shape, Pi_tau_theta,
 chi, nu, base), vectorised, with an absolute error estimate per response:
-
 * :class:`LibraryCurves` -- the master-curve library (:func:`labqc.library.load_library`):
   interpolation, ~5 µs per point; the normal path (identification in milliseconds);
 * :class:`SimulationCurves` -- one impact simulation per point with the library builder's
@@ -22,8 +21,11 @@ from typing import Any
 import numpy as np
 
 from labqc.errors import LabqcError
-from labqc.library.grid import to_coord
+from labqc.library import load_library
+from labqc.library.builder import BuildSettings, evaluate_point
+from labqc.library.grid import from_coord, to_coord
 from labqc.library.groups import RESPONSES, check_model
+from labqc.library.interp import TableInterpolator
 from labqc.materials.registry import model_info
 
 __all__ = ["LibraryCurves", "SimulationCurves", "default_curves"]
@@ -34,8 +36,6 @@ class _TablePlan:
     interpolator, cell strides and the flattened per-cell error estimates."""
 
     def __init__(self, t):
-        from labqc.library.interp import TableInterpolator
-
         spec = t.spec
         self.axes = [(a.name, a.values[0], a.values[-1], a.coordinate) for a in spec.axes]
         self.nodes = [np.asarray(a.coords, float) for a in spec.axes]
@@ -204,8 +204,6 @@ class SimulationCurves:
     name = "simulation"
 
     def __init__(self, tol: float = 1e-3):
-        from labqc.library.builder import BuildSettings
-
         self.tol = float(tol)
         self.settings = BuildSettings()
         self.n_evaluations = 0
@@ -232,8 +230,6 @@ class SimulationCurves:
         return out
 
     def shape_nodes(self, model: str, layered: bool = False, base: str = "bonded"):
-        from labqc.library.grid import from_coord, to_coord
-
         model = check_model(model)
         r = self.ranges(model, layered, base).get("shape")
         if r is None:
@@ -254,8 +250,6 @@ class SimulationCurves:
         ``t_a_theta``, ``t_contact_theta``, ``error`` (dict of absolute errors, tol·|value|),
         ``ok`` (bool: the point rebounded) and ``status``.
         """
-        from labqc.library.builder import evaluate_point
-
         model = check_model(model)
         info = model_info(model)
         fixed = info.check_fixed(fixed) if (fixed or info.fixed) else None
@@ -309,8 +303,6 @@ def default_curves(library=None, *, fallback: bool = True):
     simulation is used instead (its ``describe()`` says so, and identification warns).
     """
     if library is None:
-        from labqc.library import load_library
-
         try:
             return _library_curves(load_library())
         except LabqcError:
@@ -323,7 +315,5 @@ def default_curves(library=None, *, fallback: bool = True):
         return SimulationCurves()
     if hasattr(library, "lookup") and hasattr(library, "ranges"):
         return _library_curves(library)
-    from labqc.library import load_library
-
     return _library_curves(load_library(library))
 

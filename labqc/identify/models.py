@@ -28,6 +28,7 @@ from labqc.errors import LabqcError
 from labqc.library.grid import from_coord, to_coord
 from labqc.library.groups import check_model
 from labqc.materials.registry import master_curve_models, model_info
+from labqc.materials import material
 
 __all__ = ["ModelSpec", "model_spec", "IDENTIFIABLE_MODELS", "identifiable_models"]
 
@@ -143,7 +144,6 @@ class ModelSpec:
     def material(self, params: dict, nu: float = 0.0):
         """The labqc material of these parameters (fixed parameters missing from ``params``
         are taken from the spec)."""
-        from labqc.materials import material
 
         kw = {**self.fixed_values, **{k: float(v) for k, v in params.items() if k != "nu"}}
         return material(self.name, nu=float(nu), **kw)

@@ -30,6 +30,7 @@ import numpy as np
 
 from labqc._version import __version__
 from labqc.errors import LabqcError
+from labqc.io.csvfile import read_csv_rows
 
 __all__ = [
     "RelaxationRecord",
@@ -172,8 +173,6 @@ class CreepRecord:
 
 
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict]:
-    from labqc.io.csvfile import read_csv_rows
-
     header, lines, meta, _ = read_csv_rows(path, strict_meta=False)
     rows = []
     for k, cells in lines:

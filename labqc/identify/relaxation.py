@@ -32,6 +32,7 @@ from labqc._version import __version__
 from labqc.errors import LabqcError
 from labqc.identify.priors import Prior
 from labqc.identify.records import RelaxationRecord
+from labqc.solvers.hertz import sneddon_F, sneddon_u
 
 __all__ = ["RelaxationSettings", "RelaxationResult", "identify_relaxation", "hertz_Y",
            "GEOMETRIES"]
@@ -144,8 +145,6 @@ def _unit_force(geometry: str, R: float, depth: float, thickness: float, radius:
         if geometry == "paraboloid":
             return 4.0 / 3.0 * math.sqrt(R) * depth ** 1.5, "Hertz (paraboloid, half-space)"
         from scipy.optimize import brentq
-
-        from labqc.solvers.hertz import sneddon_F, sneddon_u
 
         if depth >= 0.5 * R:
             raise LabqcError(f"depth {depth:g} m is too large for the exact sphere (R = {R:g} m)")

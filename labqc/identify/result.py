@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from labqc.identify.models import model_spec
 
 __all__ = ["Identification", "Candidate"]
 
@@ -119,7 +120,6 @@ class Identification:
     @property
     def material(self):
         """The identified :mod:`labqc.materials` model."""
-        from labqc.identify.models import model_spec
 
         return model_spec(self.model).material(self.parameters, self.nu)
 

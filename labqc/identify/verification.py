@@ -3,7 +3,6 @@
 Every impact is simulated with its own V, the rig's R, M and profile, the measured rail
 friction and the specimen (``labqc.solvers.simulate`` picks the FE model when the specimen's
 finite size matters). Metrics per impact (signed relative errors, simulated vs measured):
-
 * ``nrmse_u`` -- RMS of u_sim(t) − u_meas(t) over the measured contact [onset, separation],
   divided by the measured u_max (raw trace samples when the trace is available, else the
   analysis' smoothed history);
@@ -24,6 +23,7 @@ import numpy as np
 from labqc._version import __version__
 from labqc.errors import LabqcError, SimulationError
 from labqc.identify.conditions import ImpactData, RigSetup
+from labqc.solvers import simulate
 
 __all__ = ["VerificationThresholds", "Verification", "verify", "METRICS",
            "measured_history", "simulated_position"]
@@ -149,7 +149,6 @@ def verify(material, impacts, setup: RigSetup | None = None, *,
     imps = [impacts] if isinstance(impacts, ImpactData) else list(impacts)
     if not imps:
         raise LabqcError("verification needs at least one impact")
-    from labqc.solvers import simulate
 
     rows = []
     sims = []

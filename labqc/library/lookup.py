@@ -2,7 +2,6 @@
 
 ``load_library()`` opens the bundled file (or a given path) and returns a
 :class:`MasterCurveLibrary`::
-
     lib = load_library()
     r = lib.lookup("SRKV", shape=0.9, Pi_tau_theta=[1.0, 2.0])     # dict of arrays
     r["Pi_u"], r["error"]["Pi_u"], r["status"]
@@ -27,7 +26,7 @@ import numpy as np
 
 from labqc.errors import LabqcError
 from labqc.library.builder import bundled_path
-from labqc.library.grid import to_coord
+from labqc.library.grid import from_coord, to_coord
 from labqc.library.groups import RESPONSES, check_model
 from labqc.library.interp import TableInterpolator
 from labqc.library.store import LibraryFile, TableData, read_library
@@ -393,8 +392,6 @@ class MasterCurveLibrary:
         C, X = np.meshgrid(cs, xs, indexing="ij")
 
         def resid(cc, xx):
-            from labqc.library.grid import from_coord
-
             r = self.lookup(model, shape=from_coord(cc, sa.coordinate),
                             Pi_tau_theta=10.0 ** xx, chi=chi, nu=nu, base=base, fixed=fixed)
             s1 = max(abs(v1), 1e-3)
@@ -430,8 +427,6 @@ class MasterCurveLibrary:
                 if any(abs(z[0] - a) < 0.5 * hc and abs(z[1] - b) < 0.5 * hx for a, b in found):
                     continue
                 found.append((float(z[0]), float(z[1])))
-        from labqc.library.grid import from_coord
-
         out = []
         for c, x in sorted(found):
             s = float(from_coord(c, sa.coordinate))

@@ -1,7 +1,6 @@
 """The creep laws: Maxwell, SLS, power-law creep, sqrt-Kelvin-Voigt, log creep, Prony, elastic.
 
 Formulas (x = t/tau; thesis Appendix B, PHYSICS.md section 2):
-
 ======== ============================================ =========================================
 model    J(t)                                         R(t)
 ======== ============================================ =========================================
@@ -41,6 +40,7 @@ from labqc.materials.interconversion import prony_to_dirichlet
 from labqc.materials.mittag_leffler import _ml_neg
 from labqc.materials.registry import ModelInfo, Param, ShapeNodes, model_info, register
 from labqc.materials.registry import registered_models as _registered
+from labqc.materials.registry import _REGISTRY
 
 __all__ = [
     "Maxwell",
@@ -636,8 +636,6 @@ def material(name: str, **params: Any) -> Material:
     try:
         info = model_info(name)
     except LabqcError:
-        from labqc.materials.registry import _REGISTRY
-
         classes = ", ".join(m.cls.__name__ for m in _REGISTRY.values())
         raise LabqcError(
             f"unknown material model {name!r}; allowed: {', '.join(_registered())} "

@@ -26,6 +26,10 @@ from urllib.parse import quote
 
 from labqc.errors import LabqcError
 from labqc.rig import reference_rig_path
+from labqc.acquisition import acquire
+from labqc.calibration import load_rig
+from labqc.qc.files import atomic_write_text
+from labqc.qc.run import run_qc
 
 __all__ = ["run_demo", "DemoResult", "DEMO_SPEC_TOML", "DEMO_RIG_TOML", "DEMO_FOAMS",
            "DEMO_LOT_ID"]
@@ -121,10 +125,6 @@ def run_demo(out: str | Path = "labqc-demo", *, specimens: int = 3, impacts: int
     -------
     DemoResult
     """
-    from labqc.acquisition import acquire
-    from labqc.calibration import load_rig
-    from labqc.qc.files import atomic_write_text
-    from labqc.qc.run import run_qc
 
     for name, v in (("specimens", specimens), ("impacts", impacts)):
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 3:

@@ -21,6 +21,16 @@ import numpy as np
 from labqc.errors import LabqcError
 from labqc.rig import reference_rig
 from labqc.runner import TaskRunner, forks, resolve_workers
+from labqc.calibration import parse_rig
+from labqc.identify import ImpactData, RigSetup, VerificationThresholds, identify
+from labqc.identify.verification import measured_history, simulated_position
+from labqc.identify.workflow import priors_from_spec
+from labqc.io import read_trace
+from labqc.library import load_library
+from labqc.materials import SRKV
+from labqc.signal import AnalysisSettings, RigParams, analyse_impact
+from labqc.signal.synthetic import hertz_contact, synthetic_trace
+from labqc.solvers import simulate
 
 __all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers", "warm_up"]
 
@@ -128,10 +138,6 @@ def analyse_file(path: str, rig_text: str | None = None, rig_source: str | None 
                            "kinematics": None, "trace": None, "rig": None, "rig_source": None,
                            "meta": {}}
     try:
-        from labqc.calibration import parse_rig
-        from labqc.io import read_trace
-        from labqc.signal import AnalysisSettings, RigParams, analyse_impact
-
         if str(path).lower().endswith((".h5", ".hdf5")):
             why = _truncated_h5(path)
             if why:
@@ -208,11 +214,6 @@ def identify_specimen(specimen: str, impacts: list[tuple[str, Any, Any]], model:
     out: dict[str, Any] = {"specimen": specimen, "status": "failed", "reason": "",
                            "identification": None, "overlays": []}
     try:
-        from labqc.identify import ImpactData, RigSetup, VerificationThresholds, identify
-        from labqc.identify.workflow import priors_from_spec
-        from labqc.identify.verification import measured_history, simulated_position
-        from labqc.solvers import simulate
-
         rs = RigSetup(**setup)
         imps = [ImpactData.from_kinematics(kin, tr, label=label) for label, tr, kin in impacts]
         th = VerificationThresholds.from_dict(thresholds) if thresholds else None
@@ -286,12 +287,7 @@ def warm_up(identification: dict[str, Any] | None = None) -> float:
     """
     t0 = time.perf_counter()
     try:
-        import h5py  # noqa: F401  (trace files)
-
-        from labqc.calibration import parse_rig  # noqa: F401
-        from labqc.io import read_trace  # noqa: F401
-        from labqc.signal import RigParams, analyse_impact
-        from labqc.signal.synthetic import hertz_contact, synthetic_trace
+        import h5py  # noqa: F401  (a cold worker's first trace file pays h5py's import)
 
         rig = reference_rig()
         V, x_s = rig.impactor.V, rig.sensor.surface_position
@@ -299,12 +295,6 @@ def warm_up(identification: dict[str, Any] | None = None) -> float:
         tr, _ = synthetic_trace(contact, V, rig.friction_force / rig.M, surface=x_s, seed=0)
         analyse_impact(tr, RigParams(M=rig.M, R=rig.R, surface_position=x_s))
         if identification is not None:
-            import labqc.identify  # noqa: F401
-            from labqc.identify import RigSetup
-            from labqc.library import load_library
-            from labqc.materials import SRKV
-            from labqc.solvers import simulate
-
             load_library(identification.get("library"))
             rs = RigSetup(**identification["setup"])
             simulate(SRKV(E_inf=165e3, gamma=0.97, tau=0.76), rs.impactor(V, rs.friction_force),

@@ -19,6 +19,7 @@ from labqc.qc.result import LotResult, SpecimenResult, display
 from labqc.materials.registry import model_info, registered_models
 from labqc.qc.spec import MEASURED_QUANTITIES, model_parameters
 from labqc.report.layout import COLORS, Document
+from labqc.library import load_library
 
 __all__ = ["build_document", "MAIN_QUANTITIES"]
 
@@ -454,8 +455,6 @@ def _master_curve_page(doc: Document, r: LotResult) -> None:
                  "curves, not a library file.", size=9)
         return
     try:
-        from labqc.library import load_library
-
         lib = load_library(curves.get("path"))
         base = setup.get("base", "bonded")
         rng = lib.ranges(model, chi, base)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from math import factorial
 
 import numpy as np
+from labqc.signal.smoothing import savgol_coefficients
 
 __all__ = ["WindowChoice", "bias_factor", "candidate_windows", "choose_window", "odd_window"]
 
@@ -66,7 +67,6 @@ def bias_factor(window: int, order: int) -> float:
     The bias of the order-``order`` local-polynomial second derivative over ``window``
     uniform samples at a smooth point is ``x^{(q)}·Δt^{q−2}·m_q`` (to leading order).
     """
-    from labqc.signal.smoothing import savgol_coefficients
 
     q = order + 2 if order % 2 == 0 else order + 1
     w = savgol_coefficients(window, order, 2)
