@@ -309,10 +309,13 @@ def _all_models(n: int) -> str:
 
 
 def default_grid() -> GridSpec:
-    """The grid of the bundled library (``master_curves_v1.h5``).
+    """The full grid: every registered model with master curves (``ModelInfo.library``), its
+    shape (and fixed parameter) nodes as the registry declares them.
 
-    Every registered model with master curves (``ModelInfo.library``), its shape (and fixed
-    parameter) nodes as the registry declares them. Half-space: Pi_tau_theta in [1e-3, 1e3]
+    The bundled library (``master_curves_v1.h5``) holds this grid's tables of the five
+    models MX, SLS, PL, SRKV, LOG (built before FZ was registered; its provenance records
+    its own grid and fingerprint); the FZ half-space table is built with
+    ``labqc library build --models FZ --out FILE``. Half-space: Pi_tau_theta in [1e-3, 1e3]
     at 24 nodes per decade (MX with 96 per decade near its no-rebound limit), SLS alpha in
     [0.01, 0.99] (33 nodes, uniform in -ln(1-alpha)), PL beta in [0.1, 1] (38 nodes), SRKV
     gamma in [0, 0.99] (25 nodes, uniform in -ln(1-gamma)), LOG lam in [0.1, 100] (37 nodes,
