@@ -43,6 +43,19 @@ def _u(q: str, spec_model: str | None = None) -> str:
     return ""
 
 
+def _specimen_words(setup: dict) -> str:
+    """The assumed specimen in words (half-space, or thickness x width and base)."""
+    th, rad = setup.get("thickness", math.inf), setup.get("radius", math.inf)
+    try:
+        th, rad = float(th), float(rad)
+    except (TypeError, ValueError):
+        return "?"
+    if math.isinf(th):
+        return "half-space"
+    width = "" if math.isinf(rad) else f" × {2e3 * rad:g} mm wide"
+    return f"{1e3 * th:g} mm thick{width}, {setup.get('base')} base"
+
+
 def _fmt(v, unit: str, digits: int = 4) -> str:
     return display(v, unit, digits)
 
@@ -209,6 +222,8 @@ def _rig_page(doc: Document, r: LotResult) -> None:
          _fmt(rig0["specimen"]["radius_m"], "m") if rig0 else "n/a", "spec value used"],
         ["Poisson ratio, base", f"{c.nu:g}, {c.base}",
          f"{rig0['specimen']['nu']:g}, {rig0['specimen']['base']}" if rig0 else "n/a", ""],
+        ["impactor profile", c.profile or "not stated (the rig file's)",
+         rig0.get("profile", "n/a") if rig0 else "n/a", "identification assumes it"],
         ["specimens", str(r.spec.sampling.specimens), str(len(r.specimens)), "per lot"],
         ["impacts per specimen", f"{r.spec.sampling.impacts_per_specimen} (at least "
                                  f"{r.spec.sampling.min_impacts_per_specimen} valid)",
@@ -247,10 +262,10 @@ def _rig_page(doc: Document, r: LotResult) -> None:
                 r.provenance.get("identification") or {}).get("refine_override",
                                                               ispec.refine) else "")),
             ("auxiliary data", pri),
-            ("setup", f"R = {setup.get('R', math.nan) * 1e3:g} mm, M = {setup.get('M')} kg, "
-                      f"friction {setup.get('friction_force', 0):.4g} N (each impact's measured "
-                      f"value is used), specimen {_fmt(setup.get('thickness'), 'm')} thick, "
-                      f"{setup.get('base')} base"),
+            ("setup", f"{setup.get('shape', '?')} impactor R = {setup.get('R', math.nan) * 1e3:g} "
+                      f"mm, M = {setup.get('M')} kg, friction "
+                      f"{setup.get('friction_force', 0):.4g} N (each impact's measured value is "
+                      f"used), specimen {_specimen_words(setup)}"),
             ("verification", ("re-simulation of every impact; thresholds "
                               + (", ".join(f"{k} {100 * v:g} %" for k, v in th.items())
                                  or "default (nrmse_u 3 %, u_max 3 %, t_u 5 %, v_final 5 %, "

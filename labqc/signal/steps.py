@@ -963,7 +963,7 @@ def validity_checks(p: Prepared, ap: Approach, on: Onset, rb: Rebound, wf: Windo
             # the exact sphere holds beyond the Hertz range; small strain does not
             why = ("large penetration, outside small-strain linear viscoelasticity"
                    if rig.profile == "sphere" else "outside the Hertz range")
-            warnings.append(f"u_max/R = {u_max / rig.R:.2f} > {lim.max_penetration_ratio:g}: "
+            warnings.append(f"u_max/R = {u_max / rig.R:.3g} > {lim.max_penetration_ratio:g}: "
                             f"{why}")
     checks["rebound"] = bool(rb.v_final > 0)
     checks["contact_resolved"] = bool((t_sep - t0) / dt >= lim.min_contact_samples)
