@@ -736,7 +736,8 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
     warnings: list[str] = []
     if curves.name == "simulation":
         warnings.append("no master-curve library file: the curves were evaluated by direct "
-                        "simulation (slow); build the library with `labqc library build`")
+                        "simulation (slow); build the library with `labqc library build "
+                        "--out FILE` and pass it with --library FILE")
     feats = settings.features
     n_res = len(feats) * len(imps) + len(priors)
     if n_res < spec.n_params:
