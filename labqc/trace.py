@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -82,3 +83,42 @@ class Trace:
     def sample_rate(self) -> float:
         """Median sampling rate [Hz]."""
         return float(1.0 / np.median(np.diff(self.t)))
+
+    @property
+    def complete(self) -> bool:
+        """False when the file says the recording did not finish normally.
+
+        ``meta["complete"]`` if the reader set it, else ``meta["status"]`` (``complete``,
+        ``incomplete`` or ``recording``, see ``docs/trace-format.md``); a trace without
+        either (a bare CSV, arrays) counts as complete: nothing says otherwise.
+        """
+        c = self.meta.get("complete")
+        if isinstance(c, bool):
+            return c
+        return self.meta.get("status") in (None, "", "complete")
+
+    @property
+    def end_reason(self) -> str:
+        """Why the recording ended (``meta["end_reason"]``; "" if unknown)."""
+        return str(self.meta.get("end_reason") or "")
+
+    @property
+    def acquisition_id(self) -> str:
+        """The acquisition's identity: ``meta["acquisition_id"]`` (written by
+        ``labqc acquire``; an export keeps it in ``meta["meta"]``), "" if the trace has
+        none."""
+        aid = self.meta.get("acquisition_id")
+        inner = self.meta.get("meta")
+        if not aid and isinstance(inner, dict):
+            aid = inner.get("acquisition_id")
+        return str(aid or "")
+
+    def samples_sha256(self) -> str:
+        """SHA-256 (hex) of the samples: the times [s] and the positions [m] as little-endian
+        float64, invalid samples as one canonical NaN. Two traces with the same samples have
+        the same hash whatever their files' attributes (copies, replays, re-exports)."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.t, dtype="<f8").tobytes())
+        x = np.where(self.valid, self.x, np.nan)
+        h.update(np.ascontiguousarray(x, dtype="<f8").tobytes())
+        return h.hexdigest()

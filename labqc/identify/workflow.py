@@ -151,6 +151,12 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
     prov["inputs"] = {"impacts": inputs, "priors": [p.summary() for p in priors]}
     prov["setup"] = setup.as_dict()
     notes = []
+    for k, imp in enumerate(imps):
+        kin = imp.kinematics
+        if kin is not None and not getattr(kin, "complete", True):
+            notes.append(f"{imp.label or f'impact {k + 1}'}: the recording is incomplete "
+                         f"({kin.end_reason or 'no end reason stored'}): its features may "
+                         f"be those of a cut impact")
     for imp in imps:
         for w in condition_warnings(setup, getattr(imp.trace, "meta", None)):
             if w not in notes:

@@ -181,6 +181,10 @@ class ImpactKinematics:
 
     Arrays ``t, u, v, a`` hold the smoothed penetration history over the contact with a
     margin (times from onset; u [m], v = du/dt [m/s], a = −d²u/dt² [m/s²]).
+
+    ``complete`` is False when the trace file says its recording did not finish normally
+    (disconnect, killed recorder; ``end_reason`` says why): the values are then those of a
+    possibly cut impact and ``warnings`` says so.
     """
 
     V: float
@@ -222,6 +226,8 @@ class ImpactKinematics:
     checks: dict[str, bool]
     warnings: tuple[str, ...]
     provenance: dict[str, Any] = field(default_factory=dict)
+    complete: bool = True
+    end_reason: str = ""
 
     @property
     def pi_rest(self) -> float:
@@ -248,6 +254,8 @@ class ImpactKinematics:
         out["noise"] = self.noise
         out["friction_decel_after"] = self.friction_decel_after
         out["checks"] = dict(self.checks)
+        out["complete"] = bool(self.complete)
+        out["end_reason"] = self.end_reason
         out["warnings"] = list(self.warnings)
         out["provenance"] = dict(self.provenance)
         return out
@@ -279,7 +287,8 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
     LabqcError
         A trace that cannot be analysed, with the reason: too short, no contact, no
         rebound, sensor out of range / error codes, long gaps, saturation, second impact,
-        wrong orientation, bad settings.
+        wrong orientation, bad settings; for an incomplete recording the message ends with
+        "(the recording is incomplete: <end reason>)".
     """
     if rig is None:
         rig = RigParams()
@@ -300,17 +309,23 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
         s = AnalysisSettings(**{**asdict(s), **options})
     _check_settings(s)
     lim = LIMITS
-    p = steps.prepare(trace, s, rig, lim)
-    pl = steps.locate_contact(p, s, lim)
-    ap = steps.free_run_before(p, pl, s, rig, lim)
-    on = steps.contact_onset(p, pl, ap, s, rig, lim)
-    rb = steps.rebound(p, pl, ap, on, s, lim)
-    # _features looked up here at each call, so that it can be wrapped (tests/test_skips.py)
-    w = steps.smoothing_window(p, ap, on, rb, s, lim, features=_features)
-    wf = steps.window_features(p, ap, on, rb, w, s, lim, features=_features)
-    un = steps.uncertainties(p, ap, on, rb, w, wf, s, lim)
-    en = steps.energies(ap, on, rb, wf, un, rig)
-    ck = steps.validity_checks(p, ap, on, rb, wf, rig, lim)
+    rec = steps.recording(trace)
+    try:
+        p = steps.prepare(trace, s, rig, lim)
+        pl = steps.locate_contact(p, s, lim)
+        ap = steps.free_run_before(p, pl, s, rig, lim)
+        on = steps.contact_onset(p, pl, ap, s, rig, lim)
+        rb = steps.rebound(p, pl, ap, on, s, lim)
+        # _features looked up here at each call, so that it can be wrapped (test_skips.py)
+        w = steps.smoothing_window(p, ap, on, rb, s, lim, features=_features)
+        wf = steps.window_features(p, ap, on, rb, w, s, lim, features=_features)
+        un = steps.uncertainties(p, ap, on, rb, w, wf, s, lim)
+        en = steps.energies(ap, on, rb, wf, un, rig)
+        ck = steps.validity_checks(p, ap, on, rb, wf, rig, lim)
+    except LabqcError as exc:
+        if rec.complete:
+            raise
+        raise LabqcError(rec.annotate(str(exc))) from None
 
     t, dt, f0, V, v_final, e = p.t, p.dt, wf.at, on.V, rb.v_final, un.restitution
     a_max = float(f0["a_max"])
@@ -340,9 +355,9 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
         window_table=() if w.choice is None else w.choice.table, sensitivity=wf.sensitivity,
         t=f0["t"], u=f0["u"], v=f0["v"], a=f0["a"],
         checks={**ap.checks, **on.checks, **ck.checks},
-        warnings=p.warnings + ap.warnings + on.warnings + rb.warnings + en.warnings
-        + ck.warnings,
-        provenance=prov,
+        warnings=rec.warnings + p.warnings + ap.warnings + on.warnings + rb.warnings
+        + en.warnings + ck.warnings,
+        provenance=prov, complete=rec.complete, end_reason=rec.end_reason,
     )
 
 

@@ -1,6 +1,6 @@
 """The named steps of :func:`labqc.signal.analyse_impact`, each returning a frozen result.
 
-``prepare`` → ``locate_contact`` → ``free_run_before`` → ``contact_onset`` → ``rebound`` →
+``recording`` (the file's status) → ``prepare`` → ``locate_contact`` → ``free_run_before`` → ``contact_onset`` → ``rebound`` →
 ``smoothing_window`` → ``window_features`` → ``uncertainties`` → ``energies`` →
 ``validity_checks``. Every step takes the results of the earlier ones, the
 :class:`~labqc.signal.AnalysisSettings` ``s`` and the :class:`~labqc.signal.limits.AnalysisLimits`
@@ -34,8 +34,8 @@ from labqc.signal.window import WindowChoice, candidate_windows, choose_window, 
 if TYPE_CHECKING:  # types only: kinematics imports this module
     from labqc.signal.kinematics import AnalysisSettings, RigParams
 
-__all__ = ["Prepared", "Pilot", "Approach", "Onset", "Rebound", "Window", "WindowFeatures",
-           "Uncertainties", "Energies", "Checks", "prepare", "locate_contact",
+__all__ = ["Recording", "Prepared", "Pilot", "Approach", "Onset", "Rebound", "Window", "WindowFeatures",
+           "Uncertainties", "Energies", "Checks", "recording", "prepare", "locate_contact",
            "free_run_before", "contact_onset", "rebound", "smoothing_window",
            "window_features", "uncertainties", "energies", "validity_checks"]
 
@@ -45,6 +45,27 @@ _MAD_NORMAL = 1.4826
 
 
 # ------------------------------------------------------------------------------ results
+@dataclass(frozen=True)
+class Recording:
+    """The trace file's own status: ``complete`` (False for a recording that did not finish
+    normally: a disconnect, a killed recorder), ``status`` as stored (``complete``,
+    ``incomplete``, ``recording``; None without one, e.g. a bare CSV) and the ``end_reason``;
+    ``warnings`` names an incomplete recording."""
+
+    complete: bool
+    status: str | None
+    end_reason: str
+    warnings: tuple[str, ...]
+
+    def annotate(self, message: str) -> str:
+        """``message`` of a failed analysis, followed by the incompleteness if any (the
+        failure is then most likely the cut, not the specimen)."""
+        if self.complete:
+            return message
+        return (f"{message} (the recording is incomplete: "
+                f"{self.end_reason or 'no end reason stored'})")
+
+
 @dataclass(frozen=True)
 class Prepared:
     """The cropped trace: times ``t`` [s], positions ``x`` [m], validity ``ok``, sample
@@ -189,6 +210,24 @@ class Checks:
 
     checks: dict[str, bool]
     warnings: tuple[str, ...]
+
+
+# --------------------------------------------------------------------- recording status
+def recording(trace) -> Recording:
+    """The trace's recording status (``Trace.complete``, ``meta["status"]``,
+    ``meta["end_reason"]``, see ``docs/trace-format.md``); an incomplete one gets a warning:
+    its values may describe a cut impact."""
+    meta = getattr(trace, "meta", None) or {}
+    c = getattr(trace, "complete", None)
+    complete = bool(c) if isinstance(c, bool) else meta.get("status") in (None, "", "complete")
+    status = meta.get("status")
+    reason = str(meta.get("end_reason") or "")
+    warnings = () if complete else (
+        f"the recording is incomplete ({reason or 'no end reason stored'}): the trace may "
+        f"end inside the impact or its rebound; these values are not those of a complete "
+        f"impact",)
+    return Recording(complete=complete, status=None if status is None else str(status),
+                     end_reason=reason, warnings=warnings)
 
 
 # ------------------------------------------------------------------------- preparation
