@@ -40,6 +40,7 @@ __all__ = [
     "read_trace_h5",
     "read_record_h5",
     "set_root_attrs",
+    "recording_state",
 ]
 
 FORMAT = "labqc-trace"
@@ -303,6 +304,90 @@ def _open_read(path: Path):
             raise LabqcError(f"{path} is not a readable HDF5 file: {exc}") from None
 
 
+#: Where the open files of the processes cannot be seen (no Linux ``/proc``), a file still
+#: marked ``recording`` that was written less than this long ago [s] counts as being
+#: recorded: the recorder writes at least every ``stall_timeout_s`` (2 s by default) and
+#: ends the file otherwise.
+RECORDING_QUIET_S = 10.0
+
+
+def _open_by(path: Path) -> list[int] | None:
+    """Process IDs on this machine that hold ``path`` open (Linux ``/proc``); None where the
+    processes' open files cannot be seen."""
+    import os
+
+    if not os.path.isdir("/proc/self/fd"):
+        return None
+    try:
+        st = path.stat()
+        procs = os.scandir("/proc")
+    except OSError:
+        return None
+    key = (st.st_dev, st.st_ino)
+    pids = []
+    with procs:
+        for d in procs:
+            if not d.name.isdigit():
+                continue
+            try:
+                fds = os.scandir(f"/proc/{d.name}/fd")
+            except OSError:
+                continue
+            with fds:
+                for fd in fds:
+                    try:
+                        s = os.stat(fd.path)
+                    except OSError:
+                        continue
+                    if (s.st_dev, s.st_ino) == key:
+                        pids.append(int(d.name))
+                        break
+    return pids
+
+
+def recording_state(path, attrs: dict[str, Any] | None = None) -> tuple[str, str]:
+    """Whether a trace file is finished, still being written, or was left unfinished.
+
+    Parameters
+    ----------
+    path : str or Path
+        The trace file (closed by the caller: an open handle of this process counts as a
+        writer).
+    attrs : dict, optional
+        Its root attributes (read from the file if not given).
+
+    Returns
+    -------
+    (state, detail) : (str, str)
+        ``("complete" | "incomplete", end_reason)`` as the file says; for a file whose
+        ``status`` is still ``recording``: ``("recording", who)`` while a process on this
+        machine holds it open (Linux ``/proc``; without it: while it was written less than
+        :data:`RECORDING_QUIET_S` ago), else ``("abandoned", why)`` (its writer died: the
+        samples are real, the shot is not finished).
+    """
+    import time
+
+    path = Path(path)
+    if attrs is None:
+        with _open_read(path) as f:
+            attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
+    status = attrs.get("status")
+    if status != "recording":
+        return str(status or "complete"), str(attrs.get("end_reason") or "")
+    pids = _open_by(path)
+    if pids:
+        return "recording", f"open in process {', '.join(map(str, pids))}"
+    if pids is None:
+        try:
+            age = time.time() - path.stat().st_mtime
+        except OSError:
+            age = math.inf
+        if age < RECORDING_QUIET_S:
+            return "recording", f"last written {max(age, 0.0):.1f} s ago"
+    return "abandoned", ("the recorder stopped without finishing the file (status still "
+                         "'recording', no process on this machine writing it)")
+
+
 def read_record_h5(path) -> TraceRecord:
     """Read a trace file completely (raw data, groups, fault log)."""
     path = Path(path)
@@ -351,9 +436,20 @@ def read_trace_h5(path) -> Trace:
     ``meta`` holds the root attributes (``status``, ``complete``, specimen/lot/operator,
     software version...), the groups (``sensor``, ``calibration``, ...), ``faults``,
     ``events``, ``source`` (the path) and ``sha256`` (of the file's bytes). An incomplete
-    file is read (its data are real) with ``meta["complete"] = False``.
+    file is read (its data are real) with ``meta["complete"] = False``; so is a file left
+    ``recording`` by a writer that died (``end_reason`` then says so).
+
+    Raises
+    ------
+    LabqcError
+        The file is still being recorded (see :func:`recording_state`), or is no readable
+        trace file.
     """
     rec = read_record_h5(path)
+    state, detail = recording_state(path, rec.attrs)
+    if state == "recording":
+        raise LabqcError(f"{path} is still recording ({detail}): analyse it once the shot is "
+                         f"finished")
     if rec.time.size < 2:
         raise LabqcError(f"{path}: the trace holds {rec.time.size} samples; at least 2 are "
                          f"needed (status {rec.attrs.get('status')!r}, "
@@ -363,6 +459,8 @@ def read_trace_h5(path) -> Trace:
     meta["faults"] = rec.faults
     meta["events"] = rec.events
     meta["complete"] = rec.complete
+    if state == "abandoned":
+        meta["end_reason"] = detail
     meta["source"] = rec.path
     meta["sha256"] = rec.sha256
     meta["raw_fields"] = sorted(rec.raw)
