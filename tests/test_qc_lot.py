@@ -203,20 +203,31 @@ def test_register_history_and_control_charts(tmp_path, tiny_lot, nominal):
     spec = parse_spec(spec_text(nominal, specimens=2, impacts=2))
     out = tmp_path / "r" / "x.pdf"
     reg = tmp_path / "r" / "register.jsonl"
+    # three lots of their own impacts (other noise): the same traces under another lot ID
+    # would be duplicates of the registered lot (tests/reliability/test_duplicates.py)
+    lots = {"L1": tiny_lot}
+    for k, lid in enumerate(("L2", "L3"), 1):
+        lots[lid] = tmp_path / f"lot-{lid}"
+        write_synthetic_lot(lots[lid], {"S1": NOMINAL, "S2": {**NOMINAL, "gamma": 0.965}},
+                            velocities=(0.28, 0.29), lot_id="T-1", seed=10 * k)
+    means = {}
     for lot_id in ("L1", "L2", "L3", "L1"):  # L1 again: replaced in place
-        res = run_qc(tiny_lot, spec, out=out, register=reg, pdf=False, workers=1, lot_id=lot_id)
+        res = run_qc(lots[lot_id], spec, out=out, register=reg, pdf=False, workers=1,
+                     lot_id=lot_id)
+        assert res.verdict != "incomplete", res.reasons
+        means[lot_id] = [s.value("u_max") for s in res.specimens]
     entries = read_register(reg)
     assert [e["lot"] for e in entries] == ["L1", "L2", "L3"]
     c = res.control["u_max"]
     ch = c["chart"]
     assert ch.kind == "xbar-r" and ch.labels == ("L1", "L2", "L3")
-    specimen_means = [s.value("u_max") for s in res.specimens]
-    assert np.allclose(ch.points, np.mean(specimen_means), rtol=0, atol=1e-15)
+    assert np.allclose(ch.points, [np.mean(means[lid]) for lid in ("L1", "L2", "L3")],
+                       rtol=0, atol=1e-15)
     band = c["band"]
     want = capability(ch.center, ch.sigma, band.min, band.max)
     assert c["capability"]["cpk"] == pytest.approx(want["cpk"], rel=1e-12)
-    # within-lot sigma = R-bar/d2(2) with R the range of the two specimen means
-    r = abs(specimen_means[0] - specimen_means[1])
+    # within-lot sigma = R-bar/d2(2), R the range of each lot's two specimen means
+    r = np.mean([abs(m[0] - m[1]) for m in means.values()])
     assert ch.sigma == pytest.approx(r / 1.1283791670955126, rel=1e-9)
     assert set(res.control) == {"u_max", "restitution", "peak_g"}
     # another product in the same register file is kept and ignored

@@ -9,6 +9,7 @@ and saves a quick-look figure beside the file. Steps and stop rules: ``docs/acqu
 
 from __future__ import annotations
 
+import uuid
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -97,7 +98,10 @@ def acquire(port: str, rig: Rig | str | Path, out: str | Path, *,
     shot = Shot(driver.open(port, baudrate=settings.laser_baudrate), rig, settings, port,
                  progress or (lambda _info: None))
     attrs = {"specimen_id": specimen_id, "lot_id": lot_id, "operator": operator,
-             "port": port, "launcher_port": launcher or "", "settings": asdict(settings),
+             # this shot's identity: copies of its file, however edited, keep it (QC finds
+             # them duplicates); a replay is a new acquisition with replay_of_sha256
+             "acquisition_id": uuid.uuid4().hex, "port": port,
+             "launcher_port": launcher or "", "settings": asdict(settings),
              **(extra_attrs or {})}
     try:
         info, outputs, ln_idn = shot.connect(launcher)

@@ -41,6 +41,7 @@ __all__ = [
     "read_record_h5",
     "set_root_attrs",
     "recording_state",
+    "read_root_attrs",
 ]
 
 FORMAT = "labqc-trace"
@@ -345,6 +346,13 @@ def _open_by(path: Path) -> list[int] | None:
     return pids
 
 
+def read_root_attrs(path) -> dict[str, Any]:
+    """The root attributes of a trace file (JSON text decoded), without its datasets; a file
+    whose writer died or still writes it is read in SWMR mode."""
+    with _open_read(Path(path)) as f:
+        return {k: _decode_attr(v) for k, v in f.attrs.items()}
+
+
 def recording_state(path, attrs: dict[str, Any] | None = None) -> tuple[str, str]:
     """Whether a trace file is finished, still being written, or was left unfinished.
 
@@ -369,8 +377,7 @@ def recording_state(path, attrs: dict[str, Any] | None = None) -> tuple[str, str
 
     path = Path(path)
     if attrs is None:
-        with _open_read(path) as f:
-            attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
+        attrs = read_root_attrs(path)
     status = attrs.get("status")
     if status != "recording":
         return str(status or "complete"), str(attrs.get("end_reason") or "")

@@ -116,9 +116,18 @@ def _band_text(band: Band) -> str:
 
 
 def _impact_record(f, res: dict[str, Any]) -> ImpactRecord:
+    meta = res.get("meta") or {}
+    tr = res.get("trace")
+    status = meta.get("status") or f.attrs.get("status")
+    complete = bool(meta["complete"]) if "complete" in meta else status in (None, "",
+                                                                             "complete")
     base = {"file": f.name, "path": str(f.path), "sha256": f.sha256, "size": f.size,
-            "specimen": f.specimen, "impact": f.impact, "meta": res.get("meta") or {},
-            "rig": res.get("rig"), "rig_source": res.get("rig_source")}
+            "specimen": f.specimen, "impact": f.impact, "meta": meta,
+            "rig": res.get("rig"), "rig_source": res.get("rig_source"), "complete": complete,
+            "end_reason": str(meta.get("end_reason") or f.attrs.get("end_reason") or ""),
+            "samples_sha256": tr.samples_sha256() if tr is not None else "",
+            "acquisition_id": (tr.acquisition_id if tr is not None else "")
+            or f.attrs.get("acquisition_id", "")}
     if res["status"] != "ok":
         return ImpactRecord(status="not analysable", reason=res["reason"], **base)
     kin = res["kinematics"]
@@ -127,11 +136,72 @@ def _impact_record(f, res: dict[str, Any]) -> ImpactRecord:
         v = getattr(kin, q, None)
         values[q] = math.nan if v is None else float(v)
     unc = {k: float(v) for k, v in kin.uncertainty.items() if v is not None}
-    warnings = list(kin.warnings)
-    if not base["meta"].get("complete", True):
-        warnings.append(f"the recording is incomplete ({base['meta'].get('end_reason', '?')})")
-    return ImpactRecord(status="ok", values=values, uncertainty=unc, warnings=tuple(warnings),
-                        kinematics=kin, trace=res["trace"], **base)
+    rec = ImpactRecord(status="ok", values=values, uncertainty=unc,
+                       warnings=tuple(kin.warnings), kinematics=kin, trace=tr, **base)
+    if not complete:
+        rec = replace(rec, status="excluded", exclusion="incomplete", reason=(
+            f"the recording is incomplete ({rec.end_reason or 'no end reason stored'}): "
+            f"not a valid impact"))
+    return rec
+
+
+def _independence(files, records: list[ImpactRecord],
+                  earlier_lots: list[dict[str, Any]]) -> list[ImpactRecord]:
+    """Exclude the impacts that are not independent: replays (root attribute ``kind =
+    "replay"``), and duplicates -- identical samples or the same acquisition ID -- of an
+    earlier file of the lot or of a trace of an earlier lot in the register (its entries'
+    ``traces``). The first file of the lot keeps its samples; incomplete recordings and
+    files that could not be analysed are left as they are."""
+    by_sha = {f.sha256: f.name for f in files}
+    hist_hash: dict[str, str] = {}
+    hist_aid: dict[str, str] = {}
+    for e in earlier_lots:
+        for t in e.get("traces") or []:
+            if not isinstance(t, dict):
+                continue
+            where = f"{t.get('file', '?')} of lot {e.get('lot')} (lot register)"
+            if t.get("samples_sha256"):
+                hist_hash.setdefault(str(t["samples_sha256"]), where)
+            if t.get("acquisition_id"):
+                hist_aid.setdefault(str(t["acquisition_id"]), where)
+    seen_hash: dict[str, str] = {}
+    seen_aid: dict[str, str] = {}
+    out = []
+    for f, r in zip(files, records, strict=True):
+        if r.status == "not analysable" or r.exclusion == "incomplete":
+            out.append(r)
+            continue
+        if (r.meta.get("kind") or f.attrs.get("kind")) == "replay":
+            src_sha = f.attrs.get("replay_of_sha256", "")
+            src = by_sha.get(src_sha)
+            what = (f"{src} of this lot" if src else
+                    f"{Path(f.attrs.get('replay_of') or '?').name} (SHA-256 "
+                    f"{src_sha[:12] or '?'}...)")
+            out.append(replace(r, status="excluded", exclusion="replay",
+                               duplicate_of=src or f.attrs.get("replay_of", ""),
+                               reason=f"a replay of {what}: not an independent impact"))
+            continue
+        h, aid = r.samples_sha256, r.acquisition_id
+        first, why = None, ""
+        if h and h in seen_hash:
+            first, why = seen_hash[h], "identical samples (times and positions)"
+        elif aid and aid in seen_aid:
+            first, why = seen_aid[aid], f"the same acquisition (acquisition_id {aid})"
+        elif h and h in hist_hash:
+            first, why = hist_hash[h], "identical samples (times and positions)"
+        elif aid and aid in hist_aid:
+            first, why = hist_aid[aid], f"the same acquisition (acquisition_id {aid})"
+        if first is not None:
+            out.append(replace(r, status="excluded", exclusion="duplicate", duplicate_of=first,
+                               reason=f"a duplicate of {first}: {why}; not an independent "
+                                      f"impact"))
+            continue
+        if h:
+            seen_hash[h] = r.file
+        if aid:
+            seen_aid[aid] = r.file
+        out.append(r)
+    return out
 
 
 def _conditions(rec: ImpactRecord, spec: ProductSpec) -> tuple[str, list[str]]:
@@ -193,6 +263,7 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
                  operator: str | None = None, lot_id: str | None = None,
                  library: str | Path | None = None,
                  analysis_settings: dict[str, Any] | None = None,
+                 earlier_lots: list[dict[str, Any]] | None = None,
                  progress=None) -> LotResult:
     """QC of one lot folder against a product spec (nothing is written; see :func:`run_qc`).
 
@@ -217,6 +288,10 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         Master-curve library (default: the bundled file).
     analysis_settings : dict, optional
         :class:`labqc.signal.AnalysisSettings` fields for every trace.
+    earlier_lots : list of dict, optional
+        Lot register entries (:func:`labqc.qc.read_register`); a trace whose samples or
+        acquisition ID are those of a trace of another lot of this product among them is a
+        duplicate (entries of this lot itself, a re-run, are ignored).
     progress : callable, optional
         ``progress(stage, done, total)``.
 
@@ -269,9 +344,11 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
                 why, more = _conditions(rec, spec)
                 notes.extend(more)
                 if why:
-                    rec = replace(rec, status="excluded", reason=why)
+                    rec = replace(rec, status="excluded", exclusion="conditions", reason=why)
             records.append(rec)
-        impacts = tuple(records)
+        earlier = [e for e in earlier_lots or () if e.get("product") == spec.code
+                   and str(e.get("lot")) != lot.lot_id]
+        impacts = tuple(_independence(lot.files, records, earlier))
 
         specimen_ids = lot.specimens
         by_spec = {sid: tuple(r for r in impacts if r.specimen == sid) for sid in specimen_ids}
@@ -342,12 +419,15 @@ def _judge(spec: ProductSpec, lot: LotInput, specimens: tuple[SpecimenResult, ..
     spec_inc: dict[str, list[str]] = {s.id: [] for s in specimens}
 
     for s in specimens:
+        hard: list[str] = []  # make the specimen INCOMPLETE however many valid impacts it has
         for r in s.impacts:
             who = f"{r.file} (specimen {s.id})"
             if r.status == "not analysable":
-                spec_inc[s.id].append(f"{who}: not analysable: {r.reason}")
+                (spec_inc[s.id] if r.complete else hard).append(
+                    f"{who}: not analysable: {r.reason}")
             elif r.status == "excluded":
-                spec_inc[s.id].append(f"{who}: excluded: {r.reason}")
+                (hard if r.exclusion in ("incomplete", "replay", "duplicate")
+                 else spec_inc[s.id]).append(f"{who}: excluded: {r.reason}")
             for w in r.warnings:
                 notes.append(f"{r.file}: {w}")
         if s.n_valid < smp.min_impacts_per_specimen:
@@ -357,6 +437,9 @@ def _judge(spec: ProductSpec, lot: LotInput, specimens: tuple[SpecimenResult, ..
             # enough valid impacts: the bad files are findings, not a missing piece of evidence
             notes.extend(spec_inc[s.id])
             spec_inc[s.id] = []
+        # an unfinished recording, a replay or a duplicate in the lot folder is never only a
+        # finding: the folder does not hold what it claims until it is repeated or removed
+        spec_inc[s.id][:0] = hard
         if len(s.impacts) > smp.impacts_per_specimen:
             notes.append(f"specimen {s.id}: {len(s.impacts)} trace files, the spec asks for "
                          f"{smp.impacts_per_specimen}; all valid impacts are used")

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from labqc.errors import LabqcError
+from labqc.io.h5 import read_root_attrs
 
 __all__ = ["LotFile", "LotInput", "discover_lot", "TRACE_EXTENSIONS", "MANIFEST_NAME"]
 
@@ -58,7 +59,8 @@ class LotFile:
         ``file attribute``, ``file name`` or ``one file per specimen``.
     attrs : dict
         Context attributes read from a labqc ``.h5`` file (``specimen_id``, ``lot_id``,
-        ``operator``, ``created_utc``, ``status``), empty otherwise.
+        ``operator``, ``created_utc``, ``status``, ``end_reason``, ``kind``, ``replay_of``,
+        ``replay_of_sha256``, ``acquisition_id``; text), empty otherwise.
     """
 
     path: Path
@@ -123,20 +125,19 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _h5_attrs(path: Path) -> dict[str, Any]:
-    """Context attributes of a labqc trace file; {} if the file cannot be opened."""
-    try:
-        import h5py
+#: Root attributes of a labqc trace file kept in :attr:`LotFile.attrs`.
+_CONTEXT_ATTRS = ("specimen_id", "lot_id", "operator", "created_utc", "status", "end_reason",
+                  "kind", "replay_of", "replay_of_sha256", "acquisition_id")
 
-        with h5py.File(path, "r") as f:
-            out = {}
-            for k in ("specimen_id", "lot_id", "operator", "created_utc", "status"):
-                if k in f.attrs:
-                    v = f.attrs[k]
-                    out[k] = v.decode() if isinstance(v, bytes) else str(v)
-            return out
+
+def _h5_attrs(path: Path) -> dict[str, Any]:
+    """Context attributes of a labqc trace file (also of one whose writer died or still
+    writes it); {} if the file cannot be opened."""
+    try:
+        attrs = read_root_attrs(path)
     except Exception:  # noqa: BLE001 - a broken file is reported by the analysis, not here
         return {}
+    return {k: str(attrs[k]) for k in _CONTEXT_ATTRS if k in attrs}
 
 
 def _read_manifest(path: Path) -> dict[str, Any]:

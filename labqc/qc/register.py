@@ -6,10 +6,16 @@ Each line is one JSON object::
      "created_utc": "...", "verdict": "pass", "spec_sha256": "...", "spec_revision": "1",
      "specimens": ["S1", "S2", "S3"],
      "values": {"u_max": [0.00521, 0.00518, 0.00523], "gamma": [...], ...},
+     "traces": [{"file": "S1_1.h5", "specimen": "S1", "samples_sha256": "...",
+                 "acquisition_id": "..."}, ...],
      "report": "reports/SR110D-2026-117.pdf"}
 
 ``values`` holds every specimen's value of every measured quantity (the mean of its valid
-impacts) and identified parameter, in SI units (``null`` where undefined). Running QC again
+impacts) and identified parameter, in SI units (``null`` where undefined). ``traces`` (optional:
+entries written before it existed have none) names the valid impacts the values come from,
+with the SHA-256 of their samples and their acquisition ID (``null`` if none), so that a later
+lot re-using one of them is found a duplicate (:func:`labqc.qc.evaluate_lot`,
+``earlier_lots``). Running QC again
 on a lot already in the register replaces its line and keeps its place; the file is
 rewritten atomically. Lots of other products in the same file are kept and ignored.
 Concurrent QC runs on one register are serialised by an exclusive lock on a companion file
@@ -70,6 +76,10 @@ def register_entry(result: LotResult, report: str | None = None) -> dict[str, An
             "spec_sha256": result.spec.sha256, "spec_revision": result.spec.revision,
             "specimens": [s.id for s in evaluated],
             "values": {q: [_num(s.value(q)) for s in evaluated] for q in names},
+            "traces": [{"file": i.file, "specimen": i.specimen,
+                        "samples_sha256": i.samples_sha256 or None,
+                        "acquisition_id": i.acquisition_id or None}
+                       for s in evaluated for i in s.valid_impacts],
             "report": report}
 
 

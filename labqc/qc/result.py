@@ -57,7 +57,9 @@ class ImpactRecord:
     impact : int or None
         Impact number from the file name.
     status : {"ok", "not analysable", "excluded"}
-        ``excluded``: analysed, but outside the spec's test conditions (V range, rig).
+        ``excluded``: analysed, but not a valid impact: an incomplete recording, a replay,
+        a duplicate, or outside the spec's test conditions (V range, rig); ``exclusion``
+        says which.
     reason : str
         Why it is not analysable or excluded ("" if ok).
     values : dict
@@ -74,6 +76,18 @@ class ImpactRecord:
     kinematics, trace :
         The :class:`~labqc.signal.ImpactKinematics` and :class:`~labqc.trace.Trace` (not
         serialised).
+    exclusion : {"", "incomplete", "replay", "duplicate", "conditions"}
+        Why an analysed impact is excluded ("" if it is not).
+    complete : bool
+        False when the file says its recording did not finish normally (status
+        ``incomplete``, or ``recording`` left by a writer that died or still writes it);
+        ``end_reason`` says why.
+    samples_sha256, acquisition_id : str
+        SHA-256 of the samples (:meth:`labqc.trace.Trace.samples_sha256`; "" if the file
+        could not be read) and the acquisition's ID ("" if the file has none): what makes
+        two files the same impact.
+    duplicate_of : str
+        The file (or the earlier lot's file) this one duplicates or replays ("" if none).
     """
 
     file: str
@@ -92,6 +106,12 @@ class ImpactRecord:
     rig_source: str | None = None
     kinematics: Any = None
     trace: Any = None
+    exclusion: str = ""
+    complete: bool = True
+    end_reason: str = ""
+    samples_sha256: str = ""
+    acquisition_id: str = ""
+    duplicate_of: str = ""
 
     @property
     def valid(self) -> bool:
@@ -107,7 +127,10 @@ class ImpactRecord:
                 "reason": self.reason, "values": {k: _num(v) for k, v in self.values.items()},
                 "uncertainty": {k: _num(v) for k, v in self.uncertainty.items()},
                 "warnings": list(self.warnings), "meta": dict(self.meta),
-                "rig_source": self.rig_source}
+                "rig_source": self.rig_source, "exclusion": self.exclusion,
+                "complete": self.complete, "end_reason": self.end_reason,
+                "samples_sha256": self.samples_sha256, "acquisition_id": self.acquisition_id,
+                "duplicate_of": self.duplicate_of}
 
 
 @dataclass(frozen=True)
@@ -315,11 +338,14 @@ class LotResult:
                        "analysed": sum(i.status != "not analysable" for i in self.impacts),
                        "valid": sum(i.valid for i in self.impacts),
                        "not_analysable": len(self.not_analysable),
-                       "excluded": len(self.excluded), "specimens": len(self.specimens)},
+                       "excluded": len(self.excluded), "specimens": len(self.specimens),
+                       "incomplete_recordings": sum(not i.complete for i in self.impacts),
+                       "replays": sum(i.exclusion == "replay" for i in self.impacts),
+                       "duplicates": sum(i.exclusion == "duplicate" for i in self.impacts)},
             "not_analysable": [{"file": i.file, "specimen": i.specimen, "reason": i.reason}
                                for i in self.not_analysable],
-            "excluded": [{"file": i.file, "specimen": i.specimen, "reason": i.reason}
-                         for i in self.excluded],
+            "excluded": [{"file": i.file, "specimen": i.specimen, "reason": i.reason,
+                          "exclusion": i.exclusion} for i in self.excluded],
             "specimens": [s.summary() for s in self.specimens],
             "impacts": [i.summary() for i in self.impacts],
             "lot_statistics": {k: _stats_json(s) for k, s in self.lot_stats.items()},

@@ -72,14 +72,17 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         spec = load_spec(spec)
     if out is not None and Path(out).suffix.lower() != ".pdf":
         raise LabqcError(f"--out must be a .pdf file, got {str(out)!r}")
-    result = evaluate_lot(lot_dir, spec, **options)
-    pdf_path = Path(out) if out is not None else default_report_path(spec, result.lot_id)
     if register is None or str(register).lower() == "none":
         reg_path = None
     elif str(register) == "default":
-        reg_path = default_register_path(pdf_path.parent, spec.code)
+        reg_path = default_register_path(Path(out).parent if out is not None else
+                                         DEFAULT_REPORT_DIR, spec.code)
     else:
         reg_path = Path(register)
+    # the earlier lots' traces: a trace re-used from one of them is a duplicate
+    earlier = read_register(reg_path) if reg_path else []
+    result = evaluate_lot(lot_dir, spec, earlier_lots=earlier, **options)
+    pdf_path = Path(out) if out is not None else default_report_path(spec, result.lot_id)
     entry = register_entry(result, report=str(pdf_path))
     if reg_path and result.verdict == "incomplete" and not register_incomplete:
         result = replace(result, notes=tuple(result.notes) + (
