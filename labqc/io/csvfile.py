@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,20 @@ def write_trace_csv(trace: Trace, path, *, meta: bool = True) -> Path:
     return path
 
 
+def _meta_comment(line: str, meta: dict[str, Any], where: str, strict: bool
+                  ) -> dict[str, Any]:
+    """``meta`` updated by a comment line: a ``# meta: {json}`` line replaces it (malformed:
+    an error naming ``where``, or ``{}`` when not ``strict``); other comments leave it."""
+    if not line.startswith("# meta:"):
+        return meta
+    try:
+        return json.loads(line[len("# meta:"):])
+    except ValueError:
+        if strict:
+            raise LabqcError(f"{where}: the '# meta:' line is not JSON") from None
+        return {}
+
+
 def read_csv_rows(path, *, delimiter: str = ",", what: str = "file", strict_meta: bool = True
                   ) -> tuple[list[str] | None, list[tuple[int, list[str]]], dict[str, Any], bool]:
     """The lines of a labqc CSV file: (header cells, [(line number, cells)], meta, whether
@@ -76,14 +91,7 @@ def read_csv_rows(path, *, delimiter: str = ",", what: str = "file", strict_meta
         if not s:
             continue
         if s.startswith("#"):
-            if s.startswith("# meta:"):
-                try:
-                    meta = json.loads(s[len("# meta:"):])
-                except ValueError:
-                    if strict_meta:
-                        raise LabqcError(f"{path}:{lineno}: the '# meta:' line is not "
-                                         "JSON") from None
-                    meta = {}
+            meta = _meta_comment(s, meta, f"{path}:{lineno}", strict_meta)
             continue
         cells = [c.strip() for c in s.split(delimiter)]
         if header is None:
@@ -91,6 +99,64 @@ def read_csv_rows(path, *, delimiter: str = ",", what: str = "file", strict_meta
         else:
             rows.append((lineno, cells))
     return header, rows, meta, text.endswith("\n")
+
+
+#: Largest header block (comments, meta, header row) the fast reader scans [lines].
+_HEAD_LINES = 1000
+
+
+def _read_columns_fast(path: Path, delimiter: str):
+    """The numeric columns of a clean CSV trace by pandas' C parser: ``(header, {column
+    index: float array}, meta)``, or None whenever the file is anything but plain numbers
+    below one header (a non-numeric or empty cell, a short or long row, no pandas): the
+    line-by-line reader then gives the exact message with the line number. Same floats as
+    ``float(cell)`` (round-trip parsing). Comments below the header are skipped."""
+    try:
+        import pandas as pd
+    except ImportError:  # pragma: no cover - pandas is a dependency
+        return None
+    meta: dict[str, Any] = {}
+    header = None
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            for lineno, line in enumerate(f, start=1):
+                if lineno > _HEAD_LINES:
+                    return None
+                s = line.strip()
+                if not s:
+                    continue
+                if s.startswith("#"):
+                    try:
+                        meta = _meta_comment(s, meta, "", True)
+                    except LabqcError:
+                        return None  # the line-by-line reader names the line
+                    continue
+                header = [c.strip() for c in s.split(delimiter)]
+                break
+    except (OSError, UnicodeDecodeError):
+        return None  # the slow reader gives the message
+    if header is None:
+        return None
+    # pandas 3 parses round-trip by default (and deprecates the option); pandas 2 needs it
+    exact = {"float_precision": "round_trip"} if pd.__version__.startswith("2.") else {}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a ragged row warns: the line reader decides
+            frame = pd.read_csv(path, sep=delimiter, header=None, skiprows=lineno,
+                                engine="c", comment="#", skip_blank_lines=True,
+                                keep_default_na=False, na_values=["nan", "NaN", "-nan"],
+                                skipinitialspace=True,
+                                encoding="utf-8-sig", names=range(len(header)),
+                                index_col=False, **exact)
+    except (Warning, ValueError, OSError, UnicodeDecodeError, pd.errors.ParserError):
+        return None
+    columns = {}
+    for k in range(len(header)):
+        col = frame[k]
+        if col.dtype.kind not in "fi":
+            return None
+        columns[k] = col.to_numpy(dtype=float)
+    return header, columns, meta
 
 
 def _unit_from_name(name: str, prefix: str, units: dict[str, float]) -> str | None:
@@ -124,8 +190,15 @@ def read_trace_csv(path, *, time_column: str | None = None, position_column: str
         time column that is not strictly increasing.
     """
     path = Path(path)
-    header, rows, meta, ends_with_newline = read_csv_rows(path, delimiter=delimiter,
-                                                          what="trace file")
+    fast = _read_columns_fast(path, delimiter)
+    if fast is not None:
+        header, columns, meta = fast
+        rows: list[tuple[int, list[str]]] = []
+        ends_with_newline = True
+    else:
+        header, rows, meta, ends_with_newline = read_csv_rows(path, delimiter=delimiter,
+                                                              what="trace file")
+        columns = None
     if header is None:
         raise LabqcError(f"{path}: no header row; expected columns time_s,position_m")
     low = [h.lower() for h in header]
@@ -149,10 +222,15 @@ def read_trace_csv(path, *, time_column: str | None = None, position_column: str
         raise LabqcError(f"time unit {tu!r} not known; allowed: {', '.join(TIME_UNITS)}")
     if pu not in POSITION_UNITS:
         raise LabqcError(f"position unit {pu!r} not known; allowed: {', '.join(POSITION_UNITS)}")
+    if columns is not None:
+        t, x = columns[it], columns[ix]
+        valid = np.ones(t.size, dtype=bool) if iv is None else columns[iv] != 0
+        rows = []
+    else:
+        t = np.empty(len(rows))
+        x = np.empty(len(rows))
+        valid = np.ones(len(rows), dtype=bool)
     n = len(rows)
-    t = np.empty(n)
-    x = np.empty(n)
-    valid = np.ones(n, dtype=bool)
     for k, (lineno, cells) in enumerate(rows):
         try:
             t[k] = float(cells[it])
