@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from labqc.identify.identifiability import identifiability
 from labqc.identify.models import model_spec
 
 __all__ = ["Identification", "Candidate"]
@@ -124,6 +125,12 @@ class Identification:
         return model_spec(self.model).material(self.parameters, self.nu)
 
     @property
+    def identifiability(self) -> dict[str, Any]:
+        """Which parameter combinations the data determine and which not, and what would
+        determine the rest (:func:`labqc.identify.identifiability.identifiability`)."""
+        return identifiability(self)
+
+    @property
     def relative_uncertainty(self) -> dict[str, float]:
         """confidence / |value| per parameter."""
         return {k: (self.confidence[k] / abs(v) if v else math.inf)
@@ -148,6 +155,7 @@ class Identification:
             "intervals": {k: list(v) for k, v in self.intervals.items()},
             "correlation": {"names": names, "matrix": np.asarray(self.correlation).tolist()},
             "condition_number": self.condition_number,
+            "identifiability": self.identifiability,
             "chi2": self.chi2,
             "dof": self.dof,
             "features": list(self.features),

@@ -346,6 +346,7 @@ def report_lines(res) -> list[str]:
         out.append(f"{'candidate':<11} {c.status}: {txt} -- {c.reason}")
     out.append(f"{'identif.':<11} condition number {res.condition_number:.3g}, chi2 "
                f"{res.chi2:.3g} ({res.dof} dof)")
+    out.append(f"{'identif.':<11} {res.identifiability['text']}")
     v = res.verification
     if v is not None:
         parts = [f"{m} {100 * getattr(v, m):+.2f} %" for m in
