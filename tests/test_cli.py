@@ -89,3 +89,9 @@ def test_to_jsonable_handles_numpy_paths_and_non_finite():
                        "d": -math.inf, "e": Path("/x"), 1: (np.int64(3),)})
     assert out == {"a": 1.5, "b": [1, 2], "c": None, "d": "-inf", "e": "/x", "1": [3]}
     json.dumps(out)
+
+
+def test_python_dash_m_labqc_runs_the_cli():
+    out = subprocess.run([sys.executable, "-m", "labqc", "--help"], capture_output=True,
+                         text=True, check=True)
+    assert "Usage: python -m labqc" in out.stdout and "simulate" in out.stdout
