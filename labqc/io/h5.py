@@ -507,5 +507,9 @@ def write_trace_h5(trace: Trace, path, *, raw: dict[str, np.ndarray] | None = No
             if isinstance(item, dict):
                 w.fault(item.get("t"), str(item.get("kind", "")), str(item.get("detail", "")))
     finally:
-        w.finish("complete", "written by write_trace_h5", attrs={"events": events})
+        # an export keeps the trace's recording status: a cut shot stays incomplete
+        w.finish("complete" if trace.complete else "incomplete",
+                 "written by write_trace_h5" if trace.complete else
+                 f"exported from an incomplete recording ({trace.end_reason or '?'})",
+                 attrs={"events": events})
     return Path(path)
