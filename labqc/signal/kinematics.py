@@ -29,6 +29,7 @@ import numpy as np
 from labqc._version import __version__
 from labqc.errors import LabqcError
 from labqc.signal import steps
+from labqc.signal.bounded import bound_trace
 from labqc.signal.features import STANDARD_GRAVITY
 from labqc.signal.limits import LIMITS
 from labqc.signal.steps import _features
@@ -310,6 +311,7 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
     _check_settings(s)
     lim = LIMITS
     rec = steps.recording(trace)
+    trace, bounded = bound_trace(trace, s.t_start, s.t_end)  # faster/longer than needed
     try:
         p = steps.prepare(trace, s, rig, lim)
         pl = steps.locate_contact(p, s, lim)
@@ -355,7 +357,7 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
         window_table=() if w.choice is None else w.choice.table, sensitivity=wf.sensitivity,
         t=f0["t"], u=f0["u"], v=f0["v"], a=f0["a"],
         checks={**ap.checks, **on.checks, **ck.checks},
-        warnings=rec.warnings + p.warnings + ap.warnings + on.warnings + rb.warnings
+        warnings=rec.warnings + bounded + p.warnings + ap.warnings + on.warnings + rb.warnings
         + en.warnings + ck.warnings,
         provenance=prov, complete=rec.complete, end_reason=rec.end_reason,
     )

@@ -80,3 +80,86 @@ def test_csv_garbage_gives_a_trace_or_a_labqc_error_and_both_readers_agree(tmp_p
         return "trace", (tr.t.tolist(), np.where(np.isnan(tr.x), -99.0, tr.x).tolist())
 
     assert outcome(read_trace) == outcome(_slow_read)
+
+
+# ------------------------------------------------------------------ analysis of long traces
+
+def test_block_means_by_hand(monkeypatch):
+    import labqc.signal.bounded as bounded
+    from labqc.trace import Trace
+
+    monkeypatch.setattr(bounded, "MAX_RATE", 0.5)  # 1 Hz sampling -> blocks of q = 2
+    x = np.array([1.0, 3.0, 5.0, 100.0, 7.0, 9.0, np.nan, np.nan, 11.0])
+    valid = np.array([1, 1, 1, 0, 1, 1, 1, 1, 1], bool)
+    tr = Trace.from_arrays(np.arange(9.0), x, valid=valid, meta={"k": 1})
+    red, notes = bounded.bound_trace(tr)
+    np.testing.assert_array_equal(red.t, [0.5, 2.5, 4.5, 6.5])  # the 9th sample is dropped
+    np.testing.assert_array_equal(red.x[[0, 1, 2]], [2.0, 5.0, 8.0])  # invalid 100 left out
+    np.testing.assert_array_equal(red.valid, [True, True, True, False])
+    assert red.meta == {"k": 1} and "blocks of 2 samples" in notes[0]
+    red, _ = bounded.bound_trace(tr, t_start=2.0, t_end=5.0)  # crop first: 2..5 s
+    np.testing.assert_array_equal(red.t, [2.5, 4.5])
+    np.testing.assert_array_equal(red.x, [5.0, 8.0])
+    monkeypatch.setattr(bounded, "MAX_RATE", 1.0)
+    assert bounded.bound_trace(tr) == (tr, ())  # not faster than the limit: unchanged
+
+
+def test_a_trace_too_long_even_at_the_reduced_rate_is_refused_with_the_crop(monkeypatch):
+    import labqc.signal.bounded as bounded
+    from labqc.signal import analyse_impact
+
+    tr, _ = _trace()  # 1200 Hz, ~300 samples: below MAX_RATE, nothing to average
+    monkeypatch.setattr(bounded, "MAX_SAMPLES", 100)
+    with pytest.raises(LabqcError, match=r"more than the 100 .*crop it to the impact with "
+                                         r"t_start/t_end \(--t-start/--t-end\)"):
+        analyse_impact(tr)
+
+
+def test_reduced_fast_trace_gives_the_features_within_their_uncertainty(monkeypatch):
+    """Oracle: the Hertz-damped contact's features, and the analysis of the same trace as
+    recorded. A 12 kHz trace reduced to 3 kHz (blocks of 4): u_max and a_max within 4
+    stated standard uncertainties of the reference at both rates; V and v_final no further
+    from the reference than the full-rate analysis plus 4 uncertainties."""
+    import labqc.signal.bounded as bounded
+    from labqc.signal import analyse_impact
+
+    tr, truth = _trace(fs=12e3)
+    full = analyse_impact(tr, surface_position=0.03)
+    monkeypatch.setattr(bounded, "MAX_RATE", 3e3)
+    red = analyse_impact(tr, surface_position=0.03)
+    assert red.provenance["n_samples"] == tr.n // 4
+    assert any("blocks of 4 samples" in w for w in red.warnings), red.warnings
+    for res in (full, red):
+        for key in ("u_max", "a_max"):
+            err = abs(getattr(res, key) - truth[key])
+            assert err <= 4 * res.uncertainty[key], (key, getattr(res, key), truth[key],
+                                                     res.uncertainty[key])
+    for key in ("V", "v_final"):  # the full-rate V is itself off by ~10 of its sigmas here
+        err_full = abs(getattr(full, key) - truth[key])
+        err_red = abs(getattr(red, key) - truth[key])
+        assert err_red <= err_full + 4 * red.uncertainty[key], (key, err_red, err_full)
+
+
+def test_one_million_sample_csv_is_analysed_within_10_s_and_1_GB(tmp_path):
+    import resource
+    import subprocess
+    import sys
+    import time
+
+    tr, truth = _trace(fs=4.3e6, pre=0.05, post=0.05)  # 0.235 s of a 4.3 MHz laser
+    assert tr.n >= 1_000_000
+    path = write_trace_csv(tr, tmp_path / "big.csv", meta=False)
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "labqc.cli", "analyse", str(path),
+                          "--rig", "calibration/rig-reference.toml", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    wall = time.monotonic() - t0
+    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # kB on Linux
+    assert out.returncode == 0, out.stderr
+    import json
+
+    res = json.loads(out.stdout)
+    assert wall <= 10.0, f"analysis of {tr.n} samples took {wall:.1f} s (limit 10 s)"
+    assert peak_mb <= 1024, f"peak RSS {peak_mb:.0f} MB (limit 1 GB)"
+    assert abs(res["u_max"] - truth["u_max"]) <= 4 * res["uncertainty"]["u_max"]
+    assert any("faster than 25000 Hz is reduced" in w for w in res["warnings"])
