@@ -212,6 +212,7 @@ class ILD1420:
     def __init__(self, port, *, reply_timeout: float = 2.0, measuring_range: float | None = None):
         self.port = port
         self.reply_timeout = float(reply_timeout)
+        self.read_chunk = 4096  # bytes asked for while streaming with nothing waiting
         self.measuring_range = measuring_range
         self.info: dict[str, str] = {}
         self.info_text = ""
@@ -223,7 +224,6 @@ class ILD1420:
         self._discarded = 0
         self._resyncs = 0
         self.bytes_read = 0
-        self.read_chunk = 4096  # bytes asked for when nothing is waiting (waits <= port timeout)
 
     # ------------------------------------------------------------------ opening and closing
     @classmethod
@@ -253,18 +253,31 @@ class ILD1420:
         self.close()
 
     # ------------------------------------------------------------------ transport
-    def _read_some(self) -> bytes:
+    def _read_some(self, quick: bool = False) -> bytes:
+        """What is waiting; if nothing is, wait for data: for a command reply (``quick``)
+        only for the first byte (returns as soon as it arrives), while streaming for a block
+        of :attr:`read_chunk` bytes or the port timeout (fewer, larger reads)."""
         try:
             n = self.port.in_waiting
-            data = self.port.read(min(n, 1 << 22) if n > 0 else self.read_chunk)
+            if n > 0:
+                data = self.port.read(min(n, 1 << 22))
+            elif quick:
+                # asking for a large block here waited the whole port timeout (20 ms) on
+                # every command reply
+                data = self.port.read(1)
+                n = self.port.in_waiting if data else 0
+                if n > 0:
+                    data += self.port.read(min(n, 1 << 22))
+            else:
+                data = self.port.read(self.read_chunk)
         except Exception as exc:  # serial.SerialException, OSError, ...
             raise DeviceDisconnected(f"laser sensor port stopped working: {exc}") from None
         self.bytes_read += len(data)
         return data
 
-    def _pump(self) -> int:
+    def _pump(self, quick: bool = False) -> int:
         """Read what is available, decode it; returns the number of bytes read."""
-        data = self._read_some()
+        data = self._read_some(quick)
         if data:
             dec = self._decoder.feed(data)
         else:
@@ -312,7 +325,7 @@ class ILD1420:
                     f"the laser sensor did not answer {line!r} within {timeout:g} s "
                     f"(no '->' prompt); check the port, baud rate and cable"
                 )
-            self._pump()
+            self._pump(quick=True)
         text = bytes(b for b in raw if 0x20 <= b < 0x7F or b in (0x0A, 0x0D)).decode("ascii")
         lines = [s.strip() for s in re.split(r"\r?\n|\r", text) if s.strip()]
         if lines and lines[0].upper() == line.strip().upper():

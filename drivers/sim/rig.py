@@ -203,7 +203,12 @@ class _RigSource(MeasurementSource):
             # bursts of L samples starting with probability q cover a fraction p of them
             q = 1.0 - (1.0 - p) ** (1.0 / L)
             starts = rig.rng.random(dist.size) < q
-            hit = np.convolve(starts.astype(np.int8), np.ones(L, np.int8))[: dist.size] > 0
+            # a burst that starts near the end of one block goes on in the next: keep the
+            # last L-1 starts, so the statistics do not depend on how the host reads
+            prev = getattr(self, "_burst_tail", np.zeros(0, bool))
+            allst = np.concatenate((prev, starts)).astype(np.int8)
+            hit = np.convolve(allst, np.ones(L, np.int8))[prev.size: prev.size + dist.size] > 0
+            self._burst_tail = allst[-(L - 1):].astype(bool) if L > 1 else np.zeros(0, bool)
             dist = np.where(hit, rig.config.get("error_code", 262076), dist)
         return {"dist": dist.astype(np.int64)}
 
