@@ -188,6 +188,8 @@ def simulate(
     from labqc.rig import load_rig, reference_rig
 
     params = parse_params(param)
+    _check_simulation_numbers(model, params, R=R, M=M, V=V, friction=friction,
+                              thickness=thickness, radius=radius, tol=tol)
     if rig is not None:
         r0 = load_rig(rig)
         params.setdefault("nu", r0.specimen.nu)
@@ -220,6 +222,35 @@ def simulate(
         typer.echo(f"warning: {note}")
 
 
+#: Physically plausible simulation inputs (checked before any solver allocates).
+PLAUSIBLE_MODULUS = (1.0, 1e12)  # Pa
+PLAUSIBLE_VELOCITY = (1e-4, 100.0)  # m/s
+
+
+def _check_simulation_numbers(model: str, params: dict[str, float], **given) -> None:
+    """Refuse implausible numbers before a solver sizes its arrays: the impactor and specimen
+    options, and every modulus (a parameter in Pa) of the model in [1, 1e12] Pa."""
+    from labqc.materials.registry import model_info, registered_models
+
+    inf_ok = {k: given.pop(k) for k in ("thickness", "radius")}
+    for name, value in inf_ok.items():
+        if value is not None and value != math.inf:
+            check_numbers(**{name: (value, 0.0, 10.0, "m (or inf)")})
+    lo_v, hi_v = PLAUSIBLE_VELOCITY
+    check_numbers(R=(given["R"], 0.0, 1.0, "m"), M=(given["M"], 0.0, 1000.0, "kg"),
+                  V=(given["V"], lo_v, hi_v, "m/s", True),
+                  friction=(given["friction"], 0.0, 1000.0, "N", True),
+                  tol=(given["tol"], 1e-7, 0.1, "", True))
+    if model not in registered_models():
+        return  # material() names the models
+    lo, hi = PLAUSIBLE_MODULUS
+    for p in model_info(model).params:
+        v = params.get(p.name)
+        if p.unit == "Pa" and v is not None and not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"-p {p.name} (a modulus) must be a finite number in "
+                             f"[{lo:g}, {hi:g}] Pa, got {v:g}")
+
+
 def _progress_printer(quiet: bool):
     """A throttled one-line progress display on stderr for acquire/replay."""
     import time as _time
@@ -244,6 +275,7 @@ def _progress_printer(quiet: bool):
     def done() -> None:
         if state["shown"]:
             typer.echo("", err=True)
+            state["shown"] = False
 
     return show, done
 
@@ -310,9 +342,24 @@ def acquire_cmd(
         res = acquire(port, rig, out, launcher=None if launcher == "none" else launcher,
                       specimen_id=specimen, lot_id=lot, operator=operator, settings=settings,
                       progress=show, figure=figure)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP (acquire raises Terminated)
+        done()
+        _interrupted(exc, out)
     finally:
         done()
     _print_shot(res, as_json)
+
+
+def _interrupted(exc: BaseException, out) -> None:
+    """One line on stderr and the shell's exit status for the signal (130 = 128 + SIGINT)."""
+    import os
+    import signal
+
+    num = int(getattr(exc, "signum", signal.SIGINT))
+    kept = (f"; what was recorded is kept in {out}, marked incomplete" if os.path.exists(out)
+            else "")
+    typer.echo(f"interrupted ({signal.Signals(num).name}){kept}", err=True)
+    raise typer.Exit(128 + num)
 
 
 @app.command("replay")
@@ -361,6 +408,9 @@ def replay_cmd(
                       operator=str(rec.attrs.get("operator", "")), progress=show,
                       figure=figure, extra_attrs={"kind": "replay", "replay_of": str(src),
                                                   "replay_of_sha256": rec.sha256})
+    except KeyboardInterrupt as exc:
+        done()
+        _interrupted(exc, dest)
     finally:
         done()
     _print_shot(res, as_json)

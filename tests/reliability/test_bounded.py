@@ -163,3 +163,28 @@ def test_one_million_sample_csv_is_analysed_within_10_s_and_1_GB(tmp_path):
     assert peak_mb <= 1024, f"peak RSS {peak_mb:.0f} MB (limit 1 GB)"
     assert abs(res["u_max"] - truth["u_max"]) <= 4 * res["uncertainty"]["u_max"]
     assert any("faster than 25000 Hz is reduced" in w for w in res["warnings"])
+
+
+# ------------------------------------------------------- plausibility before any allocation
+
+@pytest.mark.parametrize("extra, needle", [
+    (["-p", "E_inf=1e300", "--thickness", "0.1"],
+     "-p E_inf (a modulus) must be a finite number in [1, 1e+12] Pa, got 1e+300"),
+    (["-p", "E_inf=0.5"], "-p E_inf (a modulus) must be a finite number in [1, 1e+12] Pa"),
+    (["-p", "E_inf=165e3", "--V", "1e-6"], "--V must be a finite number in [0.0001, 100] m/s"),
+    (["-p", "E_inf=165e3", "--V", "1e3"], "--V must be a finite number in [0.0001, 100] m/s"),
+    (["-p", "E_inf=165e3", "--R", "2"], "--R must be a finite number in (0, 1] m, got 2"),
+    (["-p", "E_inf=165e3", "--M", "1e6"], "--M must be a finite number in (0, 1000] kg"),
+    (["-p", "E_inf=165e3", "--thickness", "1e3"], "--thickness must be a finite number in "
+                                                   "(0, 10] m (or inf), got 1000"),
+    (["-p", "E_inf=165e3", "--tol", "1e-9"], "--tol must be a finite number in [1e-07, 0.1]"),
+])
+def test_simulate_refuses_implausible_numbers_before_the_solver(extra, needle):
+    from typer.testing import CliRunner
+
+    from labqc.cli import app
+
+    res = CliRunner().invoke(app, ["simulate", "SRKV", "-p", "gamma=0.97", "-p", "tau=0.76",
+                                   *extra])
+    assert res.exit_code == 1 and needle in res.output, res.output
+    assert res.output.count("\n") == 1 and "Traceback" not in res.output
