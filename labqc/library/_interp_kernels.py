@@ -120,6 +120,20 @@ def _spline_valid(c, f, j, q, s, sub, diag, sup, rhs):
 
 
 @njit(cache=True)
+def _contract(c, f, w, j, q, s, sub, diag, sup, rhs):
+    """Spline value at q through the valid run of f around interval j: the dot product with
+    the full-axis weights ``w`` when every node is valid, else :func:`_spline_valid`."""
+    n = f.size
+    dot = 0.0
+    for k in range(n):
+        v = f[k]
+        if np.isnan(v):
+            return _spline_valid(c, f, j, q, s, sub, diag, sup, rhs)
+        dot += w[k] * v
+    return dot
+
+
+@njit(cache=True)
 def _slope_matrix(c, S):
     """S (n x n): node slopes of the not-a-knot spline through (c, f) are S @ f."""
     n = c.size
@@ -225,6 +239,12 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
                 for r in range(R):
                     out[q, r] += w1[a] * acc[r]
             continue
+        # some column is invalid at this x cell: contract axis by axis; a node run without
+        # a gap is the full-axis spline (the precomputed weights), only a run with an
+        # invalid node needs its own spline
+        _weights(c1, S1, j1, q1[q], w1)
+        _weights(c2, S2, j2, q2[q], w2)
+        _weights(c3, S3, j3, q3[q], w3)
         for a in range(n1):
             for b in range(n2):
                 for r in range(R):
@@ -233,8 +253,8 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
                     else:
                         for k in range(n3):
                             f[k] = P[a, b, k, r]
-                        Q[a, b, r] = _spline_valid(c3, f[:n3], j3, q3[q], s, sub, diag, sup,
-                                                   rhs)
+                        Q[a, b, r] = _contract(c3, f[:n3], w3, j3, q3[q], s, sub, diag, sup,
+                                               rhs)
         for a in range(n1):
             for r in range(R):
                 if n2 == 1:
@@ -242,11 +262,11 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
                 else:
                     for b in range(n2):
                         f[b] = Q[a, b, r]
-                    S[a, r] = _spline_valid(c2, f[:n2], j2, q2[q], s, sub, diag, sup, rhs)
+                    S[a, r] = _contract(c2, f[:n2], w2, j2, q2[q], s, sub, diag, sup, rhs)
         for r in range(R):
             if n1 == 1:
                 out[q, r] = S[0, r]
             else:
                 for a in range(n1):
                     f[a] = S[a, r]
-                out[q, r] = _spline_valid(c1, f[:n1], j1, q1[q], s, sub, diag, sup, rhs)
+                out[q, r] = _contract(c1, f[:n1], w1, j1, q1[q], s, sub, diag, sup, rhs)
