@@ -95,6 +95,9 @@ def test_guide_qc(workdir, monkeypatch):
             .splitlines()]
     assert lots == ["DEMO-001", "2026-117"], "the register holds both lots, in order"
     assert second["control"]["u_max"]["chart"]["labels"] == ["DEMO-001", "2026-117"]
+    copy = json.loads((rep / "lot-copy.stdout.json").read_text())
+    assert copy["verdict"] == "incomplete" and copy["counts"]["duplicates"] == 9, copy["reasons"]
+    assert "a duplicate of S1_1.h5 of lot DEMO-001 (lot register)" in copy["reasons"][0]
 
 
 def test_guide_replay(workdir, monkeypatch):
