@@ -6,11 +6,48 @@ Every error names the file, the key and what is allowed.
 from __future__ import annotations
 
 import math
+import os
+import stat
+from pathlib import Path
 from typing import Any
 
 from labqc.errors import LabqcError
 
-__all__ = ["TomlTable"]
+__all__ = ["TomlTable", "MAX_TOML_BYTES", "read_limited"]
+
+#: Largest TOML file labqc reads (rig, sensor, spec, lot) [bytes]; real ones are < 10 kB.
+MAX_TOML_BYTES = 1_000_000
+
+
+def read_limited(path: str | Path, what: str, limit: int = MAX_TOML_BYTES) -> bytes:
+    """The bytes of a small regular file, read without trusting its size.
+
+    Refuses a missing file, anything but a regular file (``/dev/zero``, a FIFO, a folder)
+    and a file larger than ``limit`` bytes (checked on the open file and while reading, so
+    a file that grows meanwhile is refused too). ``what`` names the file in the messages
+    ("calibration file", "spec file").
+    """
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise LabqcError(f"{what} {path} does not exist") from None
+    except OSError as exc:
+        raise LabqcError(f"{what} {path} cannot be read: {exc.strerror}") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+        raise LabqcError(f"{what} {path} is {kind}; give a TOML file")
+    with os.fdopen(fd, "rb") as f:
+        try:
+            raw = f.read(limit + 1)
+        except OSError as exc:
+            raise LabqcError(f"{what} {path} cannot be read: {exc.strerror}") from None
+    if len(raw) > limit:
+        raise LabqcError(f"{what} {path} is larger than {limit} bytes; a labqc TOML file is "
+                         f"a few kB (is it the right file?)")
+    return raw
 
 
 class TomlTable:

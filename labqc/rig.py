@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from labqc._toml import TomlTable
+from labqc._toml import MAX_TOML_BYTES, TomlTable, read_limited
 from labqc.errors import LabqcError
 
 __all__ = [
@@ -419,13 +419,12 @@ class Rig:
 
 
 # ----------------------------------------------------------------------------- loading
-def _read_toml(path: Path) -> tuple[dict[str, Any], str, str]:
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise LabqcError(f"calibration file {path} does not exist") from None
-    except OSError as exc:
-        raise LabqcError(f"calibration file {path} cannot be read: {exc.strerror}") from None
+#: Largest sensor file a rig text stored in a data file may name (beside that file) [bytes].
+MAX_STORED_SENSOR_BYTES = 64_000
+
+
+def _read_toml(path: Path, limit: int = MAX_TOML_BYTES) -> tuple[dict[str, Any], str, str]:
+    raw = read_limited(path, "calibration file", limit)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -502,22 +501,45 @@ def load_rig(path: str | Path) -> Rig:
     return _rig_from_data(data, file, sha, path.parent, path.read_text(encoding="utf-8"))
 
 
-def parse_rig(text: str, source: str = "<rig text>", base_dir: str | Path = ".") -> Rig:
+def parse_rig(text: str, source: str = "<rig text>", base_dir: str | Path | None = None
+              ) -> Rig:
     """Validate rig calibration TOML given as text (e.g. the copy stored in a trace file).
 
     ``sha256`` is that of the UTF-8 text, so it equals the original file's when the text is
-    the file's content.
+    the file's content. The text is untrusted: a ``rig.sensor_file`` in it is refused, unless
+    ``base_dir`` (the folder of the data file the text came from) is given; then it is read
+    only when it names a regular file inside that folder of at most
+    :data:`MAX_STORED_SENSOR_BYTES` bytes.
     """
     raw = text.encode("utf-8")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise LabqcError(f"{source}: not valid TOML ({exc})") from None
-    return _rig_from_data(data, source, hashlib.sha256(raw).hexdigest(), Path(base_dir), text)
+    return _rig_from_data(data, source, hashlib.sha256(raw).hexdigest(),
+                          None if base_dir is None else Path(base_dir), text, untrusted=True)
 
 
-def _rig_from_data(data: dict[str, Any], file: str, sha: str, base_dir: Path,
-                   text: str) -> Rig:
+def _sensor_path(ref: str, file: str, base_dir: Path | None, untrusted: bool) -> Path:
+    """Where ``rig.sensor_file = ref`` points; for an untrusted (stored) rig text only a file
+    inside ``base_dir``, else refused."""
+    if not untrusted:
+        return (base_dir / ref) if not Path(ref).is_absolute() else Path(ref)
+    if base_dir is None:
+        raise LabqcError(
+            f"{file}: rig.sensor_file = {ref!r} names a file, and a rig text stored in a data "
+            f"file may not open files; give the rig calibration with --rig")
+    base = base_dir.resolve()
+    target = (base / ref).resolve()
+    if Path(ref).is_absolute() or not target.is_relative_to(base):
+        raise LabqcError(
+            f"{file}: rig.sensor_file = {ref!r} is outside the data file's folder {base}; a "
+            f"stored rig text may name only a sensor file beside it; give --rig")
+    return target
+
+
+def _rig_from_data(data: dict[str, Any], file: str, sha: str, base_dir: Path | None,
+                   text: str, untrusted: bool = False) -> Rig:
     extra = sorted(set(data) - {"rig", "sensor", "specimen"})
     if extra:
         raise LabqcError(
@@ -537,8 +559,9 @@ def _rig_from_data(data: dict[str, Any], file: str, sha: str, base_dir: Path,
     sensor_file = file
     if r.has("sensor_file"):
         ref = r.string("sensor_file")
-        ref_path = (base_dir / ref) if not Path(ref).is_absolute() else Path(ref)
-        sdata, sensor_file, _ = _read_toml(ref_path)
+        ref_path = _sensor_path(ref, file, base_dir, untrusted)
+        sdata, sensor_file, _ = _read_toml(
+            ref_path, MAX_STORED_SENSOR_BYTES if untrusted else MAX_TOML_BYTES)
         if "sensor" not in sdata:
             raise LabqcError(f"{sensor_file}: the [sensor] table is missing "
                              f"(referenced by {file}: rig.sensor_file)")

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from labqc._toml import TomlTable
+from labqc._toml import TomlTable, read_limited
 from labqc.errors import LabqcError
 from labqc.materials.registry import master_curve_models, model_info
 from labqc.rig import PROFILES
@@ -506,12 +506,7 @@ def load_spec(path: str | Path) -> ProductSpec:
         (:func:`parse_spec`).
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise LabqcError(f"spec file {path} does not exist") from None
-    except OSError as exc:
-        raise LabqcError(f"spec file {path} cannot be read: {exc.strerror}") from None
+    raw = read_limited(path, "spec file")  # a regular file of at most 1 MB
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
