@@ -43,6 +43,45 @@ def _u(q: str, spec_model: str | None = None) -> str:
     return ""
 
 
+def _calibration_words(e: dict) -> str:
+    """The sensor calibration x = sign·scale·d + offset in words (the identity as such)."""
+    sign, scale, off = int(e["sign"]), float(e["scale"]), float(e["offset"])
+    if sign == 1 and scale == 1.0 and off == 0.0:
+        return "position = reading (maker's calibration)"
+    term = ("" if scale == 1.0 else f"{scale:g}·") + "reading"
+    term = term if sign == 1 else f"−{term}"
+    return f"position = {term}" + (f" {'+' if off >= 0 else '−'} {abs(off):g} m" if off else "")
+
+
+#: Auxiliary-data keys of specs and lot files, in words (value formatter, label).
+_AUX_KEYS = {
+    "Y_Pa": ("equilibrium indentation modulus Y", lambda v: f"{v / 1e3:.4g} kPa"),
+    "Y_rel_std": ("Y uncertainty", lambda v: f"{100 * v:.3g} %"),
+    "lambda_over_E0_per_Pa": ("LOG creep ratio λ/E0", lambda v: f"{v:.4g} 1/Pa"),
+    "lambda_over_E0_rel_std": ("λ/E0 uncertainty", lambda v: f"{100 * v:.3g} %"),
+    "beta": ("PL exponent β", lambda v: f"{v:.4g}"),
+    "beta_std": ("β uncertainty", lambda v: f"{v:.3g}"),
+}
+
+
+def _aux_words(aux: dict) -> str:
+    """``{"Y_Pa": 165e3, "Y_rel_std": 0.02}`` -> ``"equilibrium indentation modulus Y =
+    165 kPa ± 2 %"``; unknown keys as they are."""
+    aux = dict(aux)
+    parts = []
+    for value_key, std_key in (("Y_Pa", "Y_rel_std"), ("lambda_over_E0_per_Pa",
+                                                       "lambda_over_E0_rel_std"),
+                               ("beta", "beta_std")):
+        if value_key in aux:
+            label, fmt = _AUX_KEYS[value_key]
+            txt = f"{label} = {fmt(aux.pop(value_key))}"
+            if std_key in aux:
+                txt += f" ± {_AUX_KEYS[std_key][1](aux.pop(std_key))}"
+            parts.append(txt)
+    parts += [f"{k} = {v:g}" for k, v in aux.items()]
+    return ", ".join(parts) or "none"
+
+
 def _specimen_words(setup: dict) -> str:
     """The assumed specimen in words (half-space, or thickness x width and base)."""
     th, rad = setup.get("thickness", math.inf), setup.get("radius", math.inf)
@@ -198,8 +237,7 @@ def _rig_page(doc: Document, r: LotResult) -> None:
             ("rig", f"{e['name']}: M = {e['M']:g} kg, R = {e['R'] * 1e3:g} mm, rail friction "
                     f"{e['friction_force']:.4g} N"),
             ("sensor", f"{e['sensor_model']}, range {e['measuring_range'] * 1e3:g} mm, "
-                       f"{e['sample_rate']:g} Hz, x = {e['sign']:+d}·{e['scale']:g}·d + "
-                       f"{e['offset']:g} m"),
+                       f"{e['sample_rate']:g} Hz, {_calibration_words(e)}"),
             ("surface position", f"{surf:g} m (contact onset reference)" if surf is not None
              else "not calibrated (onset fitted)"),
             ("calibration file", f"{e['source']} (SHA-256 {_short(e['sha256'])}), used for "
@@ -253,8 +291,7 @@ def _rig_page(doc: Document, r: LotResult) -> None:
                  "quantities are checked (identify and verify as the spec asks, and no more).")
     else:
         setup = r.setup or {}
-        pri = ", ".join(f"{k} = {v:g}" for k, v in {**ispec.priors,
-                                                     **r.lot.auxiliary}.items()) or "none"
+        pri = _aux_words({**ispec.priors, **r.lot.auxiliary})
         th = ispec.verification or {}
         doc.key_values([
             ("model", f"{ispec.model} ({', '.join(ispec.parameter_names)})"),
@@ -588,7 +625,7 @@ def _parameter_page(doc: Document, r: LotResult) -> None:
         idn = s.identification
         if idn is not None:
             doc.text(f"{s.id}: method {idn.method}, χ² = {idn.chi2:.3g} for {idn.dof} degrees of "
-                     f"freedom, condition number {idn.condition_number:.3g}", size=8)
+                     f"freedom; {idn.identifiability['text']}", size=8)
 
 
 # ------------------------------------------------------------------------------ control
