@@ -458,9 +458,10 @@ def read_trace_h5(path) -> Trace:
         raise LabqcError(f"{path} is still recording ({detail}): analyse it once the shot is "
                          f"finished")
     if rec.time.size < 2:
+        why = detail if state == "abandoned" else rec.attrs.get("end_reason")
         raise LabqcError(f"{path}: the trace holds {rec.time.size} samples; at least 2 are "
                          f"needed (status {rec.attrs.get('status')!r}, "
-                         f"{rec.attrs.get('end_reason') or 'no end reason'})")
+                         f"{why or 'no end reason'})")
     meta: dict[str, Any] = dict(rec.attrs)
     meta.update(rec.groups)
     meta["faults"] = rec.faults
