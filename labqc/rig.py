@@ -511,6 +511,9 @@ def parse_rig(text: str, source: str = "<rig text>", base_dir: str | Path | None
     only when it names a regular file inside that folder of at most
     :data:`MAX_STORED_SENSOR_BYTES` bytes.
     """
+    if not isinstance(text, str):
+        raise LabqcError(f"{source}: the rig calibration is not TOML text (a "
+                         f"{type(text).__name__})")
     raw = text.encode("utf-8")
     try:
         data = tomllib.loads(text)

@@ -130,9 +130,47 @@ def _check_reachable(scheduler) -> None:
     if not host or not port:
         raise LabqcError(f"scheduler address must look like tcp://HOST:PORT, got {scheduler!r}")
     try:
-        socket.create_connection((host, port), timeout=5.0).close()
+        sock = socket.create_connection((host, port), timeout=5.0)
     except OSError as exc:
         raise LabqcError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}") from None
+    with sock:
+        _check_dask_greeting(sock, scheduler)
+
+
+#: How long a scheduler may take to send its handshake after the connection [s].
+HANDSHAKE_TIMEOUT = 5.0
+
+
+def _check_dask_greeting(sock, scheduler: str) -> None:
+    """A Dask comm sends its handshake as soon as it accepts a connection: 8 bytes (uint64,
+    little-endian) of message length, then 8 bytes of frame count. Anything else (silence,
+    an HTTP or SSH banner) is no Dask scheduler; Dask's own client would read such bytes as
+    a length and try to allocate it (3 EiB for "HTTP/1.1")."""
+    import socket
+    import struct
+
+    sock.settimeout(HANDSHAKE_TIMEOUT)
+    head = b""
+    try:
+        while len(head) < 16:
+            chunk = sock.recv(16 - len(head))
+            if not chunk:
+                break
+            head += chunk
+    except (TimeoutError, socket.timeout):
+        pass
+    except OSError as exc:
+        raise LabqcError(f"no Dask scheduler at {scheduler}: the connection failed "
+                         f"({exc.strerror or exc})") from None
+    if len(head) < 16:
+        said = f"it sent {head[:40]!r} and stopped" if head else (
+            f"it sent nothing within {HANDSHAKE_TIMEOUT:g} s")
+        raise LabqcError(f"no Dask scheduler at {scheduler}: something accepts connections "
+                         f"there but does not speak Dask's protocol ({said})")
+    length, n_frames = struct.unpack("<QQ", head)
+    if not (16 <= length <= 1 << 26 and 1 <= n_frames <= 1 << 12):
+        raise LabqcError(f"no Dask scheduler at {scheduler}: something else answers there "
+                         f"(it sent {head!r}...)")
 
 
 # ------------------------------------------------------------------------------- runner

@@ -15,18 +15,8 @@ from labqc.qc.spec import load_spec
 from labqc.rig import load_rig, load_sensor, parse_rig
 
 runner = CliRunner()
-RIG = "calibration/rig-reference.toml"
 SENSOR = '[sensor]\nmodel = "ILD1420-50"\nmeasuring_range_m = 0.05\nsign = 1\n'
 RIG_HEAD = '[rig]\nname = "r"\nM_kg = 6.28\nR_m = 0.025\nfriction_N = 0.4\n'
-
-
-@pytest.fixture(scope="module")
-def shot(tmp_path_factory):
-    out = tmp_path_factory.mktemp("shot") / "shot.h5"
-    res = runner.invoke(app, ["acquire", "--port", "sim://?realtime=0", "--rig", RIG,
-                              "--out", str(out), "--no-figure", "--quiet"])
-    assert res.exit_code == 0, res.output
-    return out
 
 
 def _with_stored_rig(shot, tmp_path, text):

@@ -1,0 +1,160 @@
+"""No traceback reaches the user: malformed trace files, a non-Dask server at the scheduler
+address, unforeseen exceptions and numpy warnings all end in one ``error:`` line (or none)."""
+
+import shutil
+import socket
+import threading
+import time
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from labqc.cli import app
+
+runner = CliRunner()
+
+
+def _compound(name):
+    def edit(f):
+        v = f[name][()]
+        del f[name]
+        f[name] = np.array([(a, 1) for a in v], dtype=[("a", "f8"), ("b", "i4")])
+    return edit
+
+
+def _replace(name, value):
+    def edit(f):
+        del f[name]
+        f[name] = value
+    return edit
+
+
+def _replace_by_group(name):
+    def edit(f):
+        del f[name]
+        f.create_group(name)
+    return edit
+
+
+def _attr(group, key, value):
+    def edit(f):
+        (f[group] if group else f).attrs[key] = value
+    return edit
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (_replace_by_group("time"), "/time is a group, not a dataset"),
+    (_compound("time"), "/time has shape (671,) and type [('a', '<f8'), ('b', '<i4')]"),
+    (_compound("position"), "/position has shape (671,) and type"),
+    (_replace("time", 1.0), "/time has shape () and type float64"),
+    (_replace("time", np.zeros((2, 671))), "/time has shape (2, 671)"),
+    (_replace("time", np.array([b"x"] * 671)), "/time has shape (671,) and type |S1"),
+    (_attr("calibration", "rig_toml", 12.5), "the rig calibration is not TOML text (a float)"),
+])
+def test_malformed_trace_file_gives_one_error_line(shot, tmp_path, edit, needle):
+    path = tmp_path / "bad.h5"
+    shutil.copy(shot, path)
+    with h5py.File(path, "r+") as f:
+        edit(f)
+    res = runner.invoke(app, ["analyse", str(path)])
+    assert res.exit_code == 1, res.output
+    assert res.output.startswith("error: ") and needle in res.output, res.output
+    assert res.output.count("\n") == 1 and str(path) in res.output
+
+
+@pytest.mark.parametrize("edit", [
+    _replace("faults", np.arange(5.0)),  # a numeric fault log
+    _replace("faults", np.array([b"{not json", b"\xff\xfe", b"[1, 2]"], dtype="S16")),
+    _replace_by_group("faults"),
+    _attr(None, "status", np.arange(3)),  # an array where a word is expected
+])
+def test_malformed_fault_log_or_status_is_read_not_fatal(shot, tmp_path, edit):
+    from labqc.io import read_trace
+
+    path = tmp_path / "odd.h5"
+    shutil.copy(shot, path)
+    with h5py.File(path, "r+") as f:
+        edit(f)
+    tr = read_trace(path)
+    assert tr.n == 671
+    assert all(isinstance(e, dict) for e in tr.meta["faults"])
+    res = runner.invoke(app, ["analyse", str(path)])
+    assert "Traceback" not in res.output and res.exit_code == 0, res.output
+
+
+class _FakeServer:
+    """A TCP server on 127.0.0.1 that is no Dask scheduler: it greets with ``greeting``
+    (an HTTP answer) or says nothing."""
+
+    def __init__(self, greeting: bytes):
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.port = self.sock.getsockname()[1]
+        self.greeting = greeting
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            if self.greeting:
+                conn.sendall(self.greeting)
+            threading.Timer(20.0, conn.close).start()
+
+
+@pytest.mark.parametrize("greeting, needle", [
+    (b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n", "something else answers"),
+    (b"", "it sent nothing within"),
+    (b"SSH-2.0\r\n", "sent b'SSH-2.0\\r\\n' and stopped"),
+])
+def test_library_build_to_a_non_dask_server_fails_within_seconds(tmp_path, monkeypatch,
+                                                                 greeting, needle):
+    import labqc.runner
+
+    monkeypatch.setattr(labqc.runner, "HANDSHAKE_TIMEOUT", 1.0)
+    srv = _FakeServer(greeting)
+    addr = f"tcp://127.0.0.1:{srv.port}"
+    t0 = time.monotonic()
+    res = runner.invoke(app, ["library", "build", "--grid", "quick", "--models", "MX",
+                              "--out", str(tmp_path / "lib.h5"), "--scheduler", addr,
+                              "--no-progress"])
+    assert time.monotonic() - t0 < 10.0
+    assert res.exit_code == 1, res.output
+    assert res.output.startswith(f"error: no Dask scheduler at {addr}") and needle in \
+        res.output, res.output
+    assert res.output.count("\n") == 1
+
+
+def test_an_unforeseen_exception_is_one_error_line(monkeypatch):
+    import labqc.solvers
+
+    def boom(*a, **k):
+        raise RuntimeError("solver state broken\nsecond line")
+
+    monkeypatch.setattr(labqc.solvers, "simulate", boom)
+    res = runner.invoke(app, ["simulate", "SRKV", "-p", "E_inf=165e3", "-p", "gamma=0.97",
+                              "-p", "tau=0.76"])
+    assert res.exit_code == 1
+    assert res.output.startswith("error: RuntimeError: solver state broken (unexpected;"), \
+        res.output
+    assert res.output.count("\n") == 1 and "Traceback" not in res.output
+
+
+def test_no_numpy_runtime_warning_reaches_stderr():
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, sys, labqc.cli as c; sys.argv = ['labqc', 'library', 'info'];"
+            "import labqc.library as L; orig = L.load_library\n"
+            "def noisy(*a, **k):\n    np.float64(1e308) * 10; np.log(np.zeros(2)); "
+            "return orig(*a, **k)\n"
+            "L.load_library = noisy\nc.main()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "RuntimeWarning" not in out.stderr and out.stderr.strip() == "", out.stderr
