@@ -9,6 +9,9 @@ and saves a quick-look figure beside the file. Steps and stop rules: ``docs/acqu
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import uuid
 from collections.abc import Callable
 from dataclasses import asdict
@@ -19,15 +22,16 @@ import numpy as np
 
 from labqc.acquisition.check import check_at_rest
 from labqc.acquisition.ports import launcher_url_for, sim_port_for_rig
-from labqc.acquisition.quicklook import detect_contact, quicklook
+from labqc.acquisition.quicklook import quicklook
 from labqc.acquisition.result import AcquisitionResult
-from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
+from labqc.acquisition.settings import (AcquisitionError, AcquisitionSettings, Terminated,
+                                        interruption_reason)
 from labqc.acquisition.shot import Interrupted, Shot
 from labqc.errors import LabqcError
 from labqc.rig import Rig, load_rig
 from drivers.errors import DriverError
 from drivers.registry import driver_for
-from labqc.io.h5 import read_record_h5, set_root_attrs
+from labqc.io.h5 import TraceWriteError, read_record_h5
 
 __all__ = ["acquire", "sensor_driver"]
 
@@ -45,6 +49,31 @@ def sensor_driver(rig: Rig) -> type:
         return driver_for(rig.sensor.model)
     except DriverError as exc:
         raise AcquisitionError(f"the rig file {rig.source or '(rig)'}: {exc}") from None
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """While inside: SIGTERM and SIGHUP raise :class:`Terminated` (a KeyboardInterrupt) in
+    the main thread, so a terminated shot is finished like a Ctrl-C one (file kept, marked
+    incomplete, launcher made SAFE). Handlers set by the application are left alone; the
+    previous ones are restored on leaving."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, _frame):
+        raise Terminated(signum)
+
+    old = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        num = getattr(signal, name, None)
+        if num is not None and signal.getsignal(num) in (signal.SIG_DFL, None):
+            old[num] = signal.signal(num, _raise)
+    try:
+        yield
+    finally:
+        for num, handler in old.items():
+            signal.signal(num, handler)
 
 
 def acquire(port: str, rig: Rig | str | Path, out: str | Path, *,
@@ -104,20 +133,31 @@ def acquire(port: str, rig: Rig | str | Path, out: str | Path, *,
              "launcher_port": launcher or "", "settings": asdict(settings),
              **(extra_attrs or {})}
     try:
-        info, outputs, ln_idn = shot.connect(launcher)
-        shot.open_file(out, attrs, info, outputs, ln_idn)
-        pre = shot.pretrigger()
-        end_reason = shot.record(pre, check_at_rest(pre, settings, shot.sensor.error_codes))
-    except Interrupted as exc:
-        n = shot.interrupted(str(exc))
-        raise AcquisitionError(
-            f"recording stopped ({exc}); the partial trace ({n} samples) is kept in {out}, "
-            f"marked incomplete") from None
+        with terminate_as_interrupt():
+            info, outputs, ln_idn = shot.connect(launcher)
+            shot.open_file(out, attrs, info, outputs, ln_idn)
+            pre = shot.pretrigger()
+            end_reason = shot.record(pre, check_at_rest(pre, settings,
+                                                        shot.sensor.error_codes))
+    except (Interrupted, TraceWriteError) as exc:
+        if shot.writer is None:  # the file could not be set up: nothing fired, none kept
+            shot.close(safe=True)
+            out.unlink(missing_ok=True)
+            raise AcquisitionError(f"{exc}; nothing was fired") from None
+        write_failed = isinstance(exc, TraceWriteError)
+        n, problem = shot.interrupted(f"write failed: {shot.writer.failed}" if write_failed
+                                      else str(exc), safe=write_failed)
+        kept = ("marked incomplete" if not problem else
+                "its status could not be written, so it reads as unfinished")
+        what = str(exc) if write_failed else f"recording stopped ({exc})"
+        raise AcquisitionError(f"{what}; the partial trace ({n} samples) is kept in {out}, "
+                               f"{kept}") from None
     except AcquisitionError:
         shot.abandon(out)
         raise
     except BaseException as exc:
-        shot.abort("interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}")
+        shot.abort(interruption_reason(exc) if isinstance(exc, KeyboardInterrupt)
+                   else f"error: {exc}")
         raise
     shot.close()
     return _result(out, rig, shot, end_reason, info, figure)
@@ -127,9 +167,7 @@ def _result(out: Path, rig, shot, end_reason: str, info, figure: bool) -> Acquis
     """Read the finished file back, add the quick look, sum up."""
 
     rec = read_record_h5(out)
-    contact = detect_contact(rec.time, rec.position, rec.valid, rig.sensor.surface_position)
-    if contact is not None:
-        set_root_attrs(out, {"quicklook_contact": contact})  # the operator's look, on record
+    contact = shot.contact  # found on the samples before the file was finished
     fig_path = quicklook(rec, out.with_suffix(".png"), contact=contact) if figure else None
     return AcquisitionResult(
         path=out, status="complete", end_reason=end_reason, n_samples=int(rec.time.size),

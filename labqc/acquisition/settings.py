@@ -10,11 +10,33 @@ from typing import Any
 from drivers.sensor import STREAM_MODES
 from labqc.errors import LabqcError
 
-__all__ = ["AcquisitionSettings", "AcquisitionError"]
+__all__ = ["AcquisitionSettings", "AcquisitionError", "Terminated", "interruption_reason"]
 
 
 class AcquisitionError(LabqcError):
     """The shot could not be recorded completely (the message says what was kept)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """A termination signal (SIGTERM, SIGHUP) during a shot, raised like Ctrl-C's
+    KeyboardInterrupt so the same clean-up runs; ``signum`` is the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+
+def interruption_reason(exc: BaseException) -> str:
+    """``"interrupted (SIGTERM)"`` for :class:`Terminated`, ``"interrupted (SIGINT)"`` for
+    any other KeyboardInterrupt (Ctrl-C)."""
+    import signal
+
+    num = getattr(exc, "signum", signal.SIGINT)
+    try:
+        name = signal.Signals(num).name
+    except ValueError:
+        name = f"signal {num}"
+    return f"interrupted ({name})"
 
 
 @dataclass(frozen=True)

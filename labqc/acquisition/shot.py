@@ -8,6 +8,7 @@ order and decides what a failure leaves behind.
 from __future__ import annotations
 
 import datetime as dt
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -18,11 +19,12 @@ import numpy as np
 from labqc.acquisition.append import append_block
 from labqc.acquisition.check import check_identity
 from labqc.acquisition.convert import Converter, cat_blocks, slice_block
+from labqc.acquisition.quicklook import detect_contact
 from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
 from labqc.acquisition.stop import StopRule
 from drivers.errors import DriverError
 from drivers.launcher import Launcher
-from labqc.io.h5 import TraceWriter
+from labqc.io.h5 import TraceWriteError, TraceWriter
 
 __all__ = ["Shot", "Interrupted"]
 
@@ -42,6 +44,7 @@ class Shot:
         self.writer = None
         self.conv: Converter | None = None
         self.n_pre = 0
+        self.contact: dict[str, Any] | None = None
 
     # ---------------------------------------------------------------- before FIRE
     def connect(self, launcher: str | None):
@@ -78,8 +81,13 @@ class Shot:
                             "rig": rig.as_dict(), "formula": "x = sign*scale*d + offset"},
             "launcher": {"idn": ln_idn},
         }
+        sim = self._sim_truth()
+        if sim:  # known before FIRE; its FIRE time is written in place at the end
+            groups["simulation"] = {k: math.nan if v is None else v for k, v in sim.items()}
+        # every attribute finish() sets exists from the start: the file is never reopened
+        final = {"resyncs": 0, "discarded_bytes": 0, "bytes_read": 0, "quicklook_contact": {}}
         self.writer = TraceWriter(out, sample_rate=self.rate, raw=raw, attrs=attrs,
-                                  groups=groups)
+                                  groups=groups, final=final)
 
     def _read(self, stalled: Callable[[], Exception]):
         """Samples as they come; raises ``stalled()`` after ``stall_timeout_s`` [s] of
@@ -135,9 +143,12 @@ class Shot:
                        "detail": rule.reason})
         events += self._stop_devices()
         sim = self._sim_truth()
+        t, x, valid = self.writer.data()
+        self.contact = detect_contact(t, x, valid, self.rig.sensor.surface_position)
         self.writer.finish("complete", rule.reason, attrs={
             "events": events, "n_lost": self.conv.kept_lost(), "fire_index": self.n_pre,
-            **stats, "bytes_read": self.sensor.bytes_read},
+            **stats, "bytes_read": self.sensor.bytes_read,
+            "quicklook_contact": self.contact},  # the operator's look, on record
             groups={"simulation": sim} if sim else None)
         return rule.reason
 
@@ -196,20 +207,34 @@ class Shot:
         return dict(truth) if truth else None
 
     # ---------------------------------------------------------------- endings
-    def interrupted(self, reason: str) -> int:
-        """The line died after FIRE: keep the partial file as incomplete; its samples."""
+    def interrupted(self, reason: str, *, safe: bool = False) -> tuple[int, str]:
+        """The line died (or the file could not take more) after FIRE: keep the partial file
+        as incomplete, close the ports (the launcher made SAFE first when ``safe``); its
+        samples and "" -- or why its status could not be written."""
         n = self.writer.n
         sim = self._sim_truth()
-        self.writer.finish("incomplete", reason, attrs={"n_lost": self.conv.kept_lost(),
-                                                        "fire_index": self.n_pre},
-                           groups={"simulation": sim} if sim else None)
-        self.close()
-        return n
+        if safe:
+            try:
+                self.sensor.stop_stream()
+            except Exception:  # noqa: BLE001 - the first error is the one to report
+                pass
+        problem = ""
+        try:
+            self.writer.finish("incomplete", reason, attrs={"n_lost": self.conv.kept_lost(),
+                                                            "fire_index": self.n_pre},
+                               groups={"simulation": sim} if sim else None)
+        except TraceWriteError as exc:
+            problem = str(exc)
+        self.close(safe=safe)
+        return n, problem
 
     def abandon(self, out: Path) -> None:
         """Nothing was shot: no file is better than a useless one."""
         if self.writer is not None and not self.writer.finished:
-            self.writer.finish("incomplete", "sensor check failed, not fired")
+            try:
+                self.writer.finish("incomplete", "sensor check failed, not fired")
+            except TraceWriteError:
+                pass  # the file goes anyway
             try:
                 out.unlink()
             except OSError:
@@ -219,7 +244,10 @@ class Shot:
     def abort(self, reason: str) -> None:
         """An unexpected error or Ctrl-C: keep what was written, marked incomplete."""
         if self.writer is not None and not self.writer.finished:
-            self.writer.finish("incomplete", reason)
+            try:
+                self.writer.finish("incomplete", reason)
+            except TraceWriteError:
+                pass  # its samples are kept; it reads as unfinished; the first error counts
         self.close(safe=True)
 
     def close(self, safe: bool = False) -> None:
