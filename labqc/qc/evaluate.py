@@ -148,28 +148,29 @@ def _impact_record(f, res: dict[str, Any]) -> ImpactRecord:
 def _independence(files, records: list[ImpactRecord],
                   earlier_lots: list[dict[str, Any]]) -> list[ImpactRecord]:
     """Exclude the impacts that are not independent: replays (root attribute ``kind =
-    "replay"``), and duplicates -- identical samples or the same acquisition ID -- of an
-    earlier file of the lot or of a trace of an earlier lot in the register (its entries'
-    ``traces``). The first file of the lot keeps its samples; incomplete recordings and
-    files that could not be analysed are left as they are."""
+    "replay"``), and duplicates.
+
+    Two files are the same shot when they hold identical samples or the same acquisition ID;
+    the files linked that way, directly or through others, are one shot, counted once: its
+    first file in lot order is kept, unless one of them is a trace of an earlier lot in the
+    register (its entries' ``traces``), then none is. Each excluded file names a file it is
+    directly linked to (the kept one where it can). Incomplete recordings and files that
+    could not be analysed are left as they are.
+    """
     by_sha = {f.sha256: f.name for f in files}
-    hist_hash: dict[str, str] = {}
-    hist_aid: dict[str, str] = {}
+    hist: dict[tuple[str, str], str] = {}  # ("h" | "a", key) -> where
     for e in earlier_lots:
         for t in e.get("traces") or []:
             if not isinstance(t, dict):
                 continue
             where = f"{t.get('file', '?')} of lot {e.get('lot')} (lot register)"
-            if t.get("samples_sha256"):
-                hist_hash.setdefault(str(t["samples_sha256"]), where)
-            if t.get("acquisition_id"):
-                hist_aid.setdefault(str(t["acquisition_id"]), where)
-    seen_hash: dict[str, str] = {}
-    seen_aid: dict[str, str] = {}
-    out = []
-    for f, r in zip(files, records, strict=True):
+            for kind, key in (("h", "samples_sha256"), ("a", "acquisition_id")):
+                if t.get(key):
+                    hist.setdefault((kind, str(t[key])), where)
+    out = list(records)
+    cand = []
+    for k, (f, r) in enumerate(zip(files, records, strict=True)):
         if r.status == "not analysable" or r.exclusion == "incomplete":
-            out.append(r)
             continue
         if (r.meta.get("kind") or f.attrs.get("kind")) == "replay":
             src_sha = f.attrs.get("replay_of_sha256", "")
@@ -177,30 +178,61 @@ def _independence(files, records: list[ImpactRecord],
             what = (f"{src} of this lot" if src else
                     f"{Path(f.attrs.get('replay_of') or '?').name} (SHA-256 "
                     f"{src_sha[:12] or '?'}...)")
-            out.append(replace(r, status="excluded", exclusion="replay",
-                               duplicate_of=src or f.attrs.get("replay_of", ""),
-                               reason=f"a replay of {what}: not an independent impact"))
+            out[k] = replace(r, status="excluded", exclusion="replay",
+                             duplicate_of=src or f.attrs.get("replay_of", ""),
+                             reason=f"a replay of {what}: not an independent impact")
             continue
-        h, aid = r.samples_sha256, r.acquisition_id
-        first, why = None, ""
-        if h and h in seen_hash:
-            first, why = seen_hash[h], "identical samples (times and positions)"
-        elif aid and aid in seen_aid:
-            first, why = seen_aid[aid], f"the same acquisition (acquisition_id {aid})"
-        elif h and h in hist_hash:
-            first, why = hist_hash[h], "identical samples (times and positions)"
-        elif aid and aid in hist_aid:
-            first, why = hist_aid[aid], f"the same acquisition (acquisition_id {aid})"
-        if first is not None:
-            out.append(replace(r, status="excluded", exclusion="duplicate", duplicate_of=first,
-                               reason=f"a duplicate of {first}: {why}; not an independent "
-                                      f"impact"))
-            continue
-        if h:
-            seen_hash[h] = r.file
-        if aid:
-            seen_aid[aid] = r.file
-        out.append(r)
+        cand.append(k)
+
+    def keys(r):
+        return [kk for kk in (("h", r.samples_sha256), ("a", r.acquisition_id)) if kk[1]]
+
+    def why(kind, key):
+        return ("identical samples (times and positions)" if kind == "h" else
+                f"the same acquisition (acquisition_id {key})")
+
+    parent = {k: k for k in cand}
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    first_of: dict[tuple[str, str], int] = {}
+    for k in cand:
+        for kk in keys(records[k]):
+            if kk in first_of:
+                a, b = root(first_of[kk]), root(k)
+                parent[max(a, b)] = min(a, b)  # the root is the component's first file
+            else:
+                first_of[kk] = k
+    comps: dict[int, list[int]] = {}
+    for k in cand:
+        comps.setdefault(root(k), []).append(k)
+    for first, members in comps.items():
+        in_hist = any(kk in hist for m in members for kk in keys(records[m]))
+        keep = None if in_hist else first
+        for m in members:
+            if m == keep:
+                continue
+            r = records[m]
+            link = None
+            for kk in keys(r):  # the kept file, else the register, else another member
+                if keep is not None and kk in keys(records[keep]):
+                    link = (records[keep].file, why(*kk))
+                    break
+            for kk in keys(r) if link is None else ():
+                if kk in hist:
+                    link = (hist[kk], why(*kk))
+                    break
+            if link is None:
+                o, kk = next((o, kk) for o in members if o != m
+                             for kk in keys(r) if kk in keys(records[o]))
+                link = (records[o].file, why(*kk))
+            out[m] = replace(r, status="excluded", exclusion="duplicate", duplicate_of=link[0],
+                             reason=f"a duplicate of {link[0]}: {link[1]}; not an "
+                                    f"independent impact")
     return out
 
 

@@ -183,3 +183,68 @@ def test_register_entries_without_traces_are_still_read(tmp_path, lot3, nominal)
     entries = read_register(reg)
     assert [e["lot"] for e in entries] == ["OLD", "NEW"] and "traces" not in entries[0]
     assert entries[1]["version"] == 1 and len(entries[1]["traces"]) == 4
+
+
+# ------------------------------------------------------------ generated lots (hypothesis)
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from labqc.qc.evaluate import _independence  # noqa: E402
+from labqc.qc.lot import LotFile  # noqa: E402
+from labqc.qc.result import ImpactRecord  # noqa: E402
+
+
+def _components(ids):
+    """Connected components of the files under 'same samples or same acquisition ID'
+    (union-find: the slow independent oracle)."""
+    parent = list(range(len(ids)))
+
+    def find(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for i in range(len(ids)):
+        for j in range(i):
+            (hi, ai), (hj, aj) = ids[i], ids[j]
+            if hi == hj or (ai and ai == aj):
+                parent[find(i)] = find(j)
+    return [find(i) for i in range(len(ids))]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from("abcde"), st.sampled_from(["", "", "p", "q", "r"])),
+                min_size=1, max_size=12),
+       st.lists(st.sampled_from("abcxyz"), max_size=3))
+def test_independence_never_counts_one_shot_twice(ids, registered):
+    files = [LotFile(path=Path(f"f{k}.h5"), name=f"f{k}.h5", sha256=f"bytes{k}", size=1,
+                     specimen="S1", impact=k, specimen_source="file name")
+             for k in range(len(ids))]
+    recs = [ImpactRecord(file=f.name, path=str(f.path), sha256=f.sha256, size=1,
+                         specimen="S1", impact=f.impact, status="ok", samples_sha256=h,
+                         acquisition_id=a) for f, (h, a) in zip(files, ids)]
+    earlier = [{"product": "P", "lot": "OLD",
+                "traces": [{"file": "old.h5", "samples_sha256": h} for h in registered]}]
+    out = _independence(files, recs, earlier)
+    comp = _components(ids)
+
+    def linked(i, j):
+        return ids[i][0] == ids[j][0] or bool(ids[i][1] and ids[i][1] == ids[j][1])
+
+    # one shot (a component) counts once, or not at all if a registered trace is part of it
+    for c in set(comp):
+        members = [k for k in range(len(ids)) if comp[k] == c]
+        kept = [k for k in members if out[k].valid]
+        touches = bool({ids[k][0] for k in members} & set(registered))
+        assert kept == ([] if touches else [members[0]]), (ids, registered, kept)
+    # every excluded file names a file it is directly linked to, or the registered trace
+    names = {r.file: k for k, r in enumerate(out)}
+    for k, r in enumerate(out):
+        if not r.valid:
+            assert r.exclusion == "duplicate" and r.reason.startswith(
+                f"a duplicate of {r.duplicate_of}: ")
+            if r.duplicate_of in names:
+                assert linked(k, names[r.duplicate_of]) and names[r.duplicate_of] != k
+            else:
+                assert r.duplicate_of == "old.h5 of lot OLD (lot register)"
+                assert ids[k][0] in registered
