@@ -45,19 +45,43 @@ def _root(
 
 
 def clean_errors(func):
-    """Turn bad-input errors into one line on stderr and exit status 1 (no traceback)."""
+    """Turn errors into one line on stderr and exit status 1 (no traceback).
+
+    Bad input (``LabqcError``, ``ValueError``, ``OSError`` ...) prints its message; any other
+    exception that escapes a command (a bug, a library failing in a way labqc did not
+    foresee) prints ``error: <type>: <message>`` as a last resort. Numpy floating-point
+    RuntimeWarnings (overflow, invalid value) are not shown: the results carry their own
+    validity checks and warnings.
+    """
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
+        import warnings
+
+        import click
+
         from labqc.errors import LabqcError
 
         try:
-            return func(*args, **kwargs)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return func(*args, **kwargs)
         except (LabqcError, ValueError, NotImplementedError, OSError, KeyError) as exc:
             msg = str(exc) or exc.__class__.__name__
             if isinstance(exc, KeyError):
                 msg = f"missing key {msg}"
             typer.echo(f"error: {msg}", err=True)
+            raise typer.Exit(1) from None
+        except (click.exceptions.Exit, click.ClickException, click.Abort):
+            raise  # typer's own exits and usage errors
+        except MemoryError:
+            typer.echo("error: out of memory (MemoryError): the request is too large for "
+                       "this machine", err=True)
+            raise typer.Exit(1) from None
+        except Exception as exc:  # noqa: BLE001 - last resort: one line, not a traceback
+            first = (str(exc) or "").strip().splitlines()
+            typer.echo(f"error: {type(exc).__name__}: {first[0] if first else 'no message'} "
+                       "(unexpected; please report it with the command)", err=True)
             raise typer.Exit(1) from None
 
     return wrapper
@@ -1054,6 +1078,11 @@ def demo_cmd(
 
 
 def main() -> None:  # console-script entry point
+    import warnings
+
+    # no raw numpy RuntimeWarning reaches the user (also from code outside the commands'
+    # wrapper: option callbacks, imports); the results carry their own checks
+    warnings.simplefilter("ignore", RuntimeWarning)
     try:
         app()
     except KeyboardInterrupt:

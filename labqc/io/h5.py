@@ -543,7 +543,9 @@ class TraceRecord:
 
 def _decode_attr(v: Any) -> Any:
     if isinstance(v, bytes):
-        v = v.decode()
+        v = v.decode(errors="replace")
+    if isinstance(v, np.ndarray):  # an array where a scalar is expected: compare as a list
+        return [_decode_attr(e) for e in v.tolist()] if v.ndim else _decode_attr(v.item())
     if isinstance(v, np.generic):
         v = v.item()
     if isinstance(v, str) and v[:1] in "[{":
@@ -777,6 +779,46 @@ def recording_state(path, attrs: dict[str, Any] | None = None) -> tuple[str, str
                          "'recording', no process on this machine writing it)")
 
 
+def _numbers_1d(group, name: str, path: Path, where: str | None = None) -> np.ndarray:
+    """Dataset ``name`` as a 1-D numeric array, or a LabqcError naming file and dataset (a
+    group, a scalar, a table, text or a compound type is no trace column)."""
+    import h5py
+
+    where = where or f"/{name}"
+    d = group[name]
+    if not isinstance(d, h5py.Dataset):
+        raise LabqcError(f"{path}: {where} is a group, not a dataset; a labqc trace stores "
+                         f"it as a 1-D numeric dataset")
+    if d.ndim != 1 or d.dtype.kind not in "biuf":
+        raise LabqcError(f"{path}: {where} has shape {d.shape} and type {d.dtype}; a labqc "
+                         f"trace stores it as a 1-D numeric dataset")
+    return d[:]
+
+
+def _fault_log(d) -> list[dict[str, Any]]:
+    """The fault log (one JSON object per text line); anything else is kept as ``unparsed``
+    entries rather than refusing the trace for its log."""
+    import h5py
+
+    if not isinstance(d, h5py.Dataset) or d.ndim != 1:
+        return [{"t": None, "kind": "unparsed",
+                 "detail": f"/faults is not a list of text lines ({type(d).__name__})"}]
+    faults = []
+    for line in d[:]:
+        if isinstance(line, bytes):
+            line = line.decode(errors="replace")
+        if not isinstance(line, str):
+            faults.append({"t": None, "kind": "unparsed", "detail": str(line)})
+            continue
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            entry = None
+        faults.append(entry if isinstance(entry, dict) else
+                      {"t": None, "kind": "unparsed", "detail": line})
+    return faults
+
+
 def read_record_h5(path) -> TraceRecord:
     """Read a trace file completely (raw data, groups, fault log)."""
     path = Path(path)
@@ -794,25 +836,20 @@ def read_record_h5(path) -> TraceRecord:
         for name in ("time", "position", "valid"):
             if name not in f:
                 raise LabqcError(f"{path}: dataset /{name} is missing")
-        time = f["time"][:]
-        position = f["position"][:]
-        valid = f["valid"][:].astype(bool)
+        time = _numbers_1d(f, "time", path)
+        position = _numbers_1d(f, "position", path)
+        valid = _numbers_1d(f, "valid", path).astype(bool)
         n = min(time.size, position.size, valid.size)  # a crash may leave them uneven
         raw = {}
-        if "raw" in f:
-            for k, d in f["raw"].items():
-                raw[k] = d[:n]
+        if "raw" in f and hasattr(f["raw"], "keys"):  # a group
+            for k in f["raw"]:
+                raw[k] = _numbers_1d(f["raw"], k, path, where=f"/raw/{k}")[:n]
                 n = min(n, raw[k].size)
         groups = {name: {k: _decode_attr(v) for k, v in f[name].attrs.items()}
                   for name in _GROUPS if name in f}
         faults = []
         if "faults" in f:
-            for line in f["faults"][:]:
-                line = line.decode() if isinstance(line, bytes) else line
-                try:
-                    faults.append(json.loads(line))
-                except ValueError:
-                    faults.append({"t": None, "kind": "unparsed", "detail": line})
+            faults = _fault_log(f["faults"])
     events = attrs.pop("events", []) or []
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     return TraceRecord(time=time[:n], position=position[:n], valid=valid[:n],
