@@ -142,8 +142,9 @@ def _cover(doc: Document, r: LotResult) -> None:
     doc.box(0.85, COLORS.get(r.verdict, "#444444"), _verdict_word(r.verdict))
     n_ok = sum(i.valid for i in r.impacts)
     doc.text(f"{len(r.specimens)} specimen(s), {len(r.impacts)} trace file(s): {n_ok} valid, "
-             f"{len(r.not_analysable)} not analysable, {len(r.excluded)} excluded by the test "
-             f"conditions. Spec: {spec.sampling.specimens} specimens x "
+             f"{len(r.not_analysable)} not analysable, {len(r.excluded)} excluded (test "
+             f"conditions, incomplete recordings, replays, duplicates). Spec: "
+             f"{spec.sampling.specimens} specimens x "
              f"{spec.sampling.impacts_per_specimen} impacts.", size=9)
     doc.heading("Reasons for the verdict" if r.reasons else "Reasons for the verdict: none")
     shown = list(r.reasons[:14])
