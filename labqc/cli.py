@@ -103,6 +103,24 @@ def check_numbers(**limits) -> None:
                              f"{lo:g}, {hi:g}]{u}, got {value:g}")
 
 
+def check_out_file(path: str, option: str) -> None:
+    """Refuse an output file path before the work: a folder, a path below a file, or a
+    folder that cannot be written (missing folders are created by the writers)."""
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{option} {path} is a folder; give the file to write")
+    parent = p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{option} {path}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {path}: the folder {parent} is not writable")
+
+
 def _model_words() -> dict[str, str]:
     """Model lists for help texts, from the model registry (imported only when a help text
     is shown: importing the CLI stays light)."""
@@ -669,6 +687,7 @@ def library_plot_cmd(
     from labqc.library import load_library
     from labqc.library.plots import make_plot
 
+    check_out_file(out, "--out")
     path = make_plot(kind, load_library(library), out, model=model, chi=chi, nu=nu, base=base,
                      fixed=parse_params(fixed))
     if as_json:
@@ -730,6 +749,7 @@ def design_cmd(
 
     if plot:
         check_plot_path(plot)  # fail before the (possibly long) design, not after it
+        check_out_file(plot, "--plot")
     pi_range = None
     if pi_min is not None or pi_max is not None:
         pi_range = (pi_min if pi_min is not None else 1e-3, pi_max if pi_max is not None else 1e3)
@@ -1038,6 +1058,8 @@ def qc_cmd(
     from labqc.qc import run_qc
     from labqc.qc.console import progress_printer, qc_text
 
+    if out is not None:
+        check_out_file(out, "--out")  # before the lot is analysed, not after
     show, done = progress_printer(not (quiet or as_json))
     try:
         res = run_qc(lot_dir, spec, out=out, register=register, pdf=pdf, rig=rig,

@@ -61,7 +61,7 @@ class Trace:
             i = int(np.argmax(dt <= 0))
             raise LabqcError(
                 f"trace timestamps must increase strictly; sample {i + 1} "
-                f"(t={t[i + 1]!r} s) does not follow t={t[i]!r} s"
+                f"(t={float(t[i + 1]):.9g} s) does not follow t={float(t[i]):.9g} s"
             )
         ok = np.isfinite(x)
         if valid is not None:

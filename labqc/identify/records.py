@@ -68,8 +68,8 @@ def _times(t) -> np.ndarray:
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.argmax(d <= 0))
-        raise LabqcError(f"times must increase strictly; sample {i + 1} (t={t[i + 1]!r} s) "
-                         f"does not follow t={t[i]!r} s")
+        raise LabqcError(f"times must increase strictly; sample {i + 1} "
+                         f"(t={float(t[i + 1]):.9g} s) does not follow t={float(t[i]):.9g} s")
     return t
 
 

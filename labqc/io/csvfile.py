@@ -245,6 +245,12 @@ def read_trace_csv(path, *, time_column: str | None = None, position_column: str
                              + ("; it is the last line and the file does not end with a "
                                 "newline: the file looks truncated (incomplete write?)"
                                 if last else "")) from None
+    back = np.flatnonzero(~(np.diff(t) > 0)) if np.all(np.isfinite(t)) else ()
+    if len(back):  # name the line (the fast reader kept no line numbers: ask the slow one)
+        k = int(back[0]) + 1
+        lines = rows or read_csv_rows(path, delimiter=delimiter, what="trace file")[1]
+        raise LabqcError(f"{path}:{lines[k][0]}: time {t[k]:.9g} does not follow "
+                         f"{t[k - 1]:.9g} on the line before; times must increase strictly")
     meta = dict(meta)
     meta.update({"source": str(path), "csv_units": {"time": tu, "position": pu}})
     try:

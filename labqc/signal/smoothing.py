@@ -116,8 +116,8 @@ def _check_times(t: np.ndarray) -> None:
     if dt.min() <= 0:
         i = int(np.argmax(dt <= 0))
         raise LabqcError(
-            f"sample times must increase strictly; sample {i + 1} (t={t[i + 1]!r} s) "
-            f"does not follow t={t[i]!r} s"
+            f"sample times must increase strictly; sample {i + 1} (t={float(t[i + 1]):.9g} s) "
+            f"does not follow t={float(t[i]):.9g} s"
         )
 
 

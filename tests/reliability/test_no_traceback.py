@@ -158,3 +158,39 @@ def test_no_numpy_runtime_warning_reaches_stderr():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert "RuntimeWarning" not in out.stderr and out.stderr.strip() == "", out.stderr
+
+
+# ---------------------------------------------------------------------------- messages
+
+def test_timestamps_print_as_plain_numbers_with_the_csv_line(tmp_path):
+    from labqc.errors import LabqcError
+    from labqc.trace import Trace
+
+    lines = ["time_s,position_m"] + [f"{0.001 * k:.4f},0.03" for k in range(10)]
+    lines[6] = "0.0475,0.03"  # line 7 jumps ahead; line 8 (0.0060) then goes back
+    path = tmp_path / "back.csv"
+    path.write_text("\n".join(lines) + "\n")
+    res = runner.invoke(app, ["analyse", str(path)])
+    assert res.exit_code == 1 and "np.float64" not in res.output, res.output
+    assert f"{path}:8: time 0.006 does not follow 0.0475 on the line before" in res.output
+    with pytest.raises(LabqcError, match=r"sample 2 \(t=0\.5 s\) does not follow t=1 s$"):
+        Trace.from_arrays(np.array([0.0, 1.0, 0.5]), np.zeros(3))
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["library", "plot", "family", "--out", "{dir}/fig.png"], "--out {dir}/fig.png is a folder"),
+    (["library", "plot", "family", "--out", "{file}/fig.png"], "{file} is a file, not a folder"),
+    (["design", "--model", "SRKV", "--shape", "0.97", "--plot", "{dir}/fig.png"],
+     "--plot {dir}/fig.png is a folder"),
+    (["qc", "{dir}", "--spec", "calibration/specs/sylomer-sr110d.toml", "--out",
+      "{dir}/fig.pdf"], "--out {dir}/fig.pdf is a folder"),
+])
+def test_output_path_that_cannot_be_a_file_is_refused_before_the_work(tmp_path, argv, needle):
+    (tmp_path / "fig.png").mkdir()
+    (tmp_path / "fig.pdf").mkdir()
+    (tmp_path / "plain").write_text("x")
+    subst = {"dir": str(tmp_path), "file": str(tmp_path / "plain")}
+    t0 = time.monotonic()
+    res = runner.invoke(app, [a.format(**subst) for a in argv])
+    assert res.exit_code == 1 and needle.format(**subst) in res.output, res.output
+    assert res.output.count("\n") == 1 and time.monotonic() - t0 < 5.0
