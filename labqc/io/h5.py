@@ -679,7 +679,7 @@ def _open_read(path: Path):
         if "already open for write" not in msg and "consistency flags" not in msg:
             raise LabqcError(f"{path} is not a readable HDF5 file: {first}") from None
         try:
-            return h5py.File(path, "r", swmr=True)
+            f = h5py.File(path, "r", swmr=True)
         except OSError as exc:
             # killed while open for writing outside SWMR mode (e.g. by an older labqc
             # inside its final reopen): read a copy whose status flags are cleared
@@ -687,6 +687,31 @@ def _open_read(path: Path):
             if recovered is None:
                 raise LabqcError(f"{path} is not a readable HDF5 file: {exc}") from None
             return recovered
+        if _heap_unreadable(f):  # an older writer's variable-length fault lines
+            recovered = _open_recovered(path)
+            if recovered is not None:
+                f.close()
+                return recovered
+        return f
+
+
+def _heap_unreadable(f) -> bool:
+    """Does a SWMR-opened file hold variable-length /faults lines that HDF5 cannot read
+    (written after the switch to SWMR mode, beyond the end of allocation its superblock
+    states)? Older writers' files killed while recording are like that."""
+    import h5py
+
+    d = f.get("faults")
+    if not isinstance(d, h5py.Dataset) or d.ndim != 1:
+        return False
+    info = h5py.check_string_dtype(d.dtype)
+    if info is None or info.length is not None:
+        return False
+    try:
+        d[:]
+    except OSError:
+        return True
+    return False
 
 
 #: Where the open files of the processes cannot be seen (no Linux ``/proc``), a file still

@@ -287,6 +287,40 @@ def test_a_file_killed_in_an_old_writers_final_reopen_is_recovered(tmp_path):
     assert hashlib.sha256(p.read_bytes()).hexdigest() == before, "the file was modified"
 
 
+def test_an_old_writers_file_killed_after_a_fault_is_recovered(tmp_path):
+    """The former /faults lines were variable-length strings in HDF5's global heap, written
+    in SWMR mode beyond the end of allocation the superblock states: a SWMR read of such a
+    killed recording failed on them (a traceback). It is read from a repaired copy."""
+    p = tmp_path / "old.h5"
+    proc = _run(f"""
+        import os, numpy as np, h5py
+        f = h5py.File({str(p)!r}, "w", libver="latest")
+        f.attrs.update({{"format": "labqc-trace", "format_version": 1, "status": "recording",
+                        "sample_rate_Hz": 1000.0}})
+        for n, dt in (("time", "f8"), ("position", "f8"), ("valid", "u1")):
+            f.create_dataset(n, (0,), maxshape=(None,), chunks=(4096,), dtype=dt)
+        fl = f.create_dataset("faults", (0,), maxshape=(None,), chunks=(64,),
+                              dtype=h5py.string_dtype())
+        f.swmr_mode = True
+        for k in range(5):
+            for n in ("time", "position", "valid"):
+                d = f[n]; d.resize((100 * (k + 1),))
+                d[100 * k:] = np.arange(100 * k, 100 * (k + 1)) / 1000 + (n == "valid")
+                d.flush()
+            fl.resize((k + 1,)); fl[k] = '{{"t": %g, "kind": "lost", "detail": "1"}}' % k
+            fl.flush()
+        os._exit(0)
+    """)
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(p, "r", swmr=True) as f, pytest.raises(OSError, match="past end of alloc"):
+        f["faults"][:]
+    tr = read_trace(p)
+    assert tr.n == 500 and np.array_equal(tr.t, np.arange(500) / 1000)
+    assert [x["t"] for x in tr.meta["faults"]] == [0, 1, 2, 3, 4]
+    assert tr.meta["complete"] is False
+    assert tr.meta["end_reason"].startswith("recovered an unfinished recording: 500 samples")
+
+
 def test_a_broken_file_is_not_recovered_into_garbage(tmp_path):
     """Only a superblock whose checksum is right is repaired: a damaged one stays an error."""
     p = tmp_path / "bad.h5"
