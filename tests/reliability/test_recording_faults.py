@@ -250,50 +250,11 @@ def test_sigkill_at_delays_during_a_real_time_shot(tmp_path):
     assert seen["partial"] >= 2, seen
 
 
-def test_a_file_killed_in_an_old_writers_final_reopen_is_recovered(tmp_path):
-    """labqc's former writer reopened the file outside SWMR mode to finish it; killed there,
-    the file opened neither normally nor in SWMR mode. It is read from a copy with HDF5's
-    status flags cleared, says so, and the file itself is not touched."""
-    p = tmp_path / "legacy.h5"
-    proc = _run(f"""
+def _old_writer(p: Path, ending: str) -> subprocess.CompletedProcess:
+    """Record 500 samples (t = k ms) and, after each block, one fault line the way labqc's
+    former writer did (variable-length strings), then end with the code ``ending``."""
+    return _run(textwrap.dedent(f"""
         import os, signal, numpy as np, h5py
-        f = h5py.File({str(p)!r}, "w", libver="latest")
-        f.attrs.update({{"format": "labqc-trace", "format_version": 1, "status": "recording",
-                        "sample_rate_Hz": 1000.0}})
-        for n, dt in (("time", "f8"), ("position", "f8"), ("valid", "u1")):
-            f.create_dataset(n, (0,), maxshape=(None,), chunks=(4096,), dtype=dt)
-        f.swmr_mode = True
-        for k in range(5):
-            for n in ("time", "position", "valid"):
-                d = f[n]; d.resize((100 * (k + 1),))
-                d[100 * k:] = np.arange(100 * k, 100 * (k + 1)) / 1000 + (n == "valid")
-                d.flush()
-        f.close()
-        g = h5py.File({str(p)!r}, "r+")  # the old finish step
-        g.attrs["status"] = "complete"
-        os.kill(os.getpid(), signal.SIGKILL)
-    """)
-    assert proc.returncode == -signal.SIGKILL, proc.stderr
-    for kw in ({}, {"swmr": True}):
-        with pytest.raises(OSError):
-            h5py.File(p, "r", **kw)
-    before = hashlib.sha256(p.read_bytes()).hexdigest()
-    tr = read_trace(p)
-    assert tr.n == 500 and np.array_equal(tr.t, np.arange(500) / 1000)
-    assert tr.meta["complete"] is False
-    assert tr.meta["end_reason"].startswith(
-        "recovered an unfinished recording: 500 samples, marked incomplete (HDF5 file "
-        "status flags 0x01 cleared in memory"), tr.meta["end_reason"]
-    assert hashlib.sha256(p.read_bytes()).hexdigest() == before, "the file was modified"
-
-
-def test_an_old_writers_file_killed_after_a_fault_is_recovered(tmp_path):
-    """The former /faults lines were variable-length strings in HDF5's global heap, written
-    in SWMR mode beyond the end of allocation the superblock states: a SWMR read of such a
-    killed recording failed on them (a traceback). It is read from a repaired copy."""
-    p = tmp_path / "old.h5"
-    proc = _run(f"""
-        import os, numpy as np, h5py
         f = h5py.File({str(p)!r}, "w", libver="latest")
         f.attrs.update({{"format": "labqc-trace", "format_version": 1, "status": "recording",
                         "sample_rate_Hz": 1000.0}})
@@ -309,8 +270,41 @@ def test_an_old_writers_file_killed_after_a_fault_is_recovered(tmp_path):
                 d.flush()
             fl.resize((k + 1,)); fl[k] = '{{"t": %g, "kind": "lost", "detail": "1"}}' % k
             fl.flush()
-        os._exit(0)
+    """) + textwrap.dedent(ending).replace("PATH", repr(str(p))))
+
+
+def test_a_file_killed_in_an_old_writers_final_reopen_is_recovered(tmp_path):
+    """labqc's former writer reopened the file outside SWMR mode to finish it; killed there,
+    the file opened neither normally nor in SWMR mode. It is read from a copy with HDF5's
+    status flags cleared, says so, and the file itself is not touched."""
+    p = tmp_path / "legacy.h5"
+    proc = _old_writer(p, """
+        f.close()
+        g = h5py.File(PATH, "r+")  # the old finish step
+        g.attrs["status"] = "complete"
+        os.kill(os.getpid(), signal.SIGKILL)
     """)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    for kw in ({}, {"swmr": True}):
+        with pytest.raises(OSError):
+            h5py.File(p, "r", **kw)
+    before = hashlib.sha256(p.read_bytes()).hexdigest()
+    tr = read_trace(p)
+    assert tr.n == 500 and np.array_equal(tr.t, np.arange(500) / 1000)
+    assert [x["t"] for x in tr.meta["faults"]] == [0, 1, 2, 3, 4]
+    assert tr.meta["complete"] is False
+    assert tr.meta["end_reason"].startswith(
+        "recovered an unfinished recording: 500 samples, marked incomplete (HDF5 file "
+        "status flags 0x01 cleared in memory"), tr.meta["end_reason"]
+    assert hashlib.sha256(p.read_bytes()).hexdigest() == before, "the file was modified"
+
+
+def test_an_old_writers_file_killed_after_a_fault_is_recovered(tmp_path):
+    """The former /faults lines were variable-length strings in HDF5's global heap, written
+    in SWMR mode beyond the end of allocation the superblock states: a SWMR read of such a
+    killed recording failed on them (a traceback). It is read from a repaired copy."""
+    p = tmp_path / "old.h5"
+    proc = _old_writer(p, "os._exit(0)")
     assert proc.returncode == 0, proc.stderr
     with h5py.File(p, "r", swmr=True) as f, pytest.raises(OSError, match="past end of alloc"):
         f["faults"][:]
