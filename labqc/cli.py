@@ -322,6 +322,27 @@ def _progress_printer(quiet: bool):
     return show, done
 
 
+def _simulation_progress(quiet: bool):
+    """A throttled one-line count of the simulations done, on stderr (design)."""
+    import time as _time
+
+    state = {"last": 0.0, "shown": False}
+
+    def show(n: int, x: float, elapsed: float) -> None:
+        now = _time.monotonic()
+        if quiet or now - state["last"] < 0.5:
+            return
+        state["last"], state["shown"] = now, True
+        typer.echo(f"\rsimulated {n:4d} impacts ({elapsed:6.1f} s), last at tau/theta = "
+                   f"{x:.4g}".ljust(70), nl=False, err=True)
+
+    def done() -> None:
+        if state["shown"]:
+            typer.echo("", err=True)
+
+    return show, done
+
+
 def _print_shot(res, as_json: bool) -> None:
     if as_json:
         typer.echo(json.dumps(to_jsonable(res.summary())))
@@ -736,6 +757,10 @@ def design_cmd(
     normalisation: Annotated[str, typer.Option(
         help="distances: none (f - f*) or relative ((f - f*)/|f*|)")] = "none",
     tol: Annotated[float, typer.Option(help="solver tolerance when simulating")] = 1e-4,
+    time_limit: Annotated[float | None, typer.Option(
+        "--time-limit", help="when simulating: stop with an error once this many seconds "
+                             "have passed [s] (default: no limit)")] = None,
+    quiet: Annotated[bool, typer.Option(help="no progress display when simulating")] = False,
     plot: Annotated[str | None, typer.Option(
         "--plot", help="save the design figure (.png, .pdf or .svg)")] = None,
     fixed: Annotated[list[str] | None, typer.Option(
@@ -753,10 +778,16 @@ def design_cmd(
     pi_range = None
     if pi_min is not None or pi_max is not None:
         pi_range = (pi_min if pi_min is not None else 1e-3, pi_max if pi_max is not None else 1e3)
-    des = design_protector(model, shape, w_u=w_u, w_a=w_a, R=R, M=M, V=V, E=E, nu=nu,
-                           thickness=thickness, chi=chi, base=base, source=source,
-                           library=library, pi_range=pi_range, ideal=ideal,
-                           normalisation=normalisation, tol=tol, fixed=parse_params(fixed))
+    check_numbers(time_limit=(time_limit, 0.0, 1e7, "s"))
+    show, done = _simulation_progress(quiet or as_json)
+    try:
+        des = design_protector(model, shape, w_u=w_u, w_a=w_a, R=R, M=M, V=V, E=E, nu=nu,
+                               thickness=thickness, chi=chi, base=base, source=source,
+                               library=library, pi_range=pi_range, ideal=ideal,
+                               normalisation=normalisation, tol=tol, fixed=parse_params(fixed),
+                               time_limit=time_limit, progress=show)
+    finally:
+        done()
     plotted = None
     if plot:
         from labqc.design.plots import plot_design

@@ -18,6 +18,7 @@ with the scales of :mod:`labqc.library.groups` (E0, or E_inf for the SRKV).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -252,6 +253,16 @@ class SimulatedCurves(MasterCurves):
         self._cache: dict[float, tuple[float, float, float]] = {}
         self._probe: dict[float, bool] = {}
         self.reasons: dict[float, str] = {}
+        self._budget: tuple[float | None, float, Any] = (None, 0.0, None)
+        self.n_simulated = 0
+
+    def set_budget(self, time_limit: float | None = None, progress=None) -> None:
+        """Bound the work: refuse to start a simulation once ``time_limit`` seconds have
+        passed since this call (LabqcError naming the limit and what lifts it), and call
+        ``progress(n_done, Pi_tau_theta, elapsed_s)`` after each simulation."""
+        if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
+            raise LabqcError(f"time limit must be a number of seconds > 0, got {time_limit!r}")
+        self._budget = (time_limit, time.monotonic(), progress)
 
     def _one(self, x: float) -> tuple[float, float, float]:
         key = float(f"{x:.13g}")
@@ -260,6 +271,20 @@ class SimulatedCurves(MasterCurves):
         return self._cache[key]
 
     def _simulate(self, x: float, tol: float) -> tuple[float, float, float]:
+        limit, t0, progress = self._budget
+        if limit is not None and time.monotonic() - t0 > limit:
+            raise LabqcError(
+                f"design by simulation stopped at the time limit of {limit:g} s after "
+                f"{self.n_simulated} simulations at tol {self.tol:g}; raise --time-limit, "
+                f"loosen --tol (default 1e-4) or use the library (--source library)")
+        try:
+            return self._simulate_one(x, tol)
+        finally:
+            self.n_simulated += 1
+            if progress is not None:
+                progress(self.n_simulated, x, time.monotonic() - t0)
+
+    def _simulate_one(self, x: float, tol: float) -> tuple[float, float, float]:
         r = self.rig
         mat = material_for(self.model, self.shape, x, R=r["R"], M=r["M"], V=r["V"],
                            E_ref=r["E_ref"], nu=self.nu, fixed=self.fixed)

@@ -337,7 +337,8 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
                      library=None, pi_range: tuple[float, float] | None = None,
                      ideal: str | tuple[float, float] = "auto", normalisation: str = "none",
                      per_decade: int | None = None, tol: float = 1e-4,
-                     fixed=None) -> ProtectorDesign:
+                     fixed=None, time_limit: float | None = None,
+                     progress=None) -> ProtectorDesign:
     """Optimal Pi_tau_theta (and tau) of a protector material, per criterion.
 
     Parameters
@@ -380,6 +381,12 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
         Grid density of the global search (default 24; 8 for finite-specimen simulation).
     tol : float
         Solver tolerance when the curves are simulated.
+    time_limit : float, optional
+        With simulated curves: no simulation starts after this many seconds [s]; the design
+        then stops with a LabqcError naming the limit (default: none).
+    progress : callable, optional
+        With simulated curves: ``progress(n_done, Pi_tau_theta, elapsed_s)`` after each
+        simulation.
     fixed : dict, optional
         Values of the model's fixed parameters, which the curves need (e.g. ``{"q": 0.5}``
         for FZ); refused for models without.
@@ -438,6 +445,8 @@ def design_protector(model: str, shape=None, *, w_u: float = 0.5, w_a: float | N
 
     curves = master_curves(model, shape, chi=chi_v, nu=nu, base=base, source=source,
                            library=library, tol=tol, fixed=fixed)
+    if hasattr(curves, "set_budget"):  # simulated curves: bounded, with progress
+        curves.set_budget(time_limit, progress)
     lo, hi = curves.domain
     if pi_range is not None:
         try:

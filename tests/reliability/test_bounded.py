@@ -188,3 +188,37 @@ def test_simulate_refuses_implausible_numbers_before_the_solver(extra, needle):
                                    *extra])
     assert res.exit_code == 1 and needle in res.output, res.output
     assert res.output.count("\n") == 1 and "Traceback" not in res.output
+
+
+# --------------------------------------------------- long computations: progress, time limit
+
+def test_design_by_simulation_shows_progress_and_stops_at_the_time_limit():
+    import re
+    import time
+
+    from labqc.design import design_protector
+
+    calls = []
+
+    def slow_progress(n, x, elapsed):
+        calls.append((n, x, elapsed))
+        time.sleep(0.2)  # makes the limit pass after a few simulations, whatever the machine
+
+    with pytest.raises(LabqcError, match=r"stopped at the time limit of 0\.5 s after (\d+) "
+                                         r"simulations .*raise --time-limit") as err:
+        design_protector("SRKV", 0.97, source="simulate", tol=1e-3, time_limit=0.5,
+                         progress=slow_progress)
+    n = int(re.search(r"after (\d+) simulations", str(err.value)).group(1))
+    assert 1 <= n == len(calls) and [c[0] for c in calls] == list(range(1, n + 1))
+    assert all(c[2] <= 0.5 + 0.2 * n + 30 for c in calls)  # elapsed grows, is finite
+
+
+def test_design_cli_time_limit_is_checked_and_names_the_option():
+    from typer.testing import CliRunner
+
+    from labqc.cli import app
+
+    res = CliRunner().invoke(app, ["design", "--model", "SRKV", "--shape", "0.97",
+                                   "--source", "simulate", "--time-limit", "-1"])
+    assert res.exit_code == 1 and "--time-limit must be a finite number in (0, 1e+07] s" in \
+        res.output, res.output
