@@ -418,9 +418,18 @@ def _interrupted(exc: BaseException, out) -> None:
     import os
     import signal
 
+    from labqc.errors import LabqcError
+    from labqc.io.h5 import read_root_attrs
+
     num = int(getattr(exc, "signum", signal.SIGINT))
-    kept = (f"; what was recorded is kept in {out}, marked incomplete" if os.path.exists(out)
-            else "")
+    kept = ""
+    if os.path.exists(out):
+        try:
+            status = read_root_attrs(out).get("status")
+        except LabqcError:
+            status = None
+        kept = (f" after the shot was recorded: {out} is complete" if status == "complete"
+                else f"; what was recorded is kept in {out}, marked incomplete")
     typer.echo(f"interrupted ({signal.Signals(num).name}){kept}", err=True)
     sys.exit(128 + num)  # SystemExit: passes every error wrapper
 

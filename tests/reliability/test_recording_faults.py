@@ -587,3 +587,25 @@ def test_acquire_reports_a_write_error_as_an_acquisition_error(tmp_path, monkeyp
     with pytest.raises(AcquisitionError, match=r"disk full: test; the partial trace \(0 "
                                                r"samples\) is kept in .*, marked incomplete"):
         acquire(PORT, RIG, tmp_path / "s.h5", figure=False)
+
+
+def test_a_signal_after_the_file_is_finished_says_the_shot_is_complete(tmp_path, monkeypatch):
+    """SIGTERM held during the finish step is delivered once the file is complete: the line
+    says so instead of 'marked incomplete'."""
+    import labqc.acquisition as acq
+    from labqc.acquisition.settings import Terminated
+
+    real = acq.acquire
+
+    def acquire_then_terminated(*a, **kw):
+        real(*a, **kw)
+        raise Terminated(signal.SIGTERM)
+
+    monkeypatch.setattr(acq, "acquire", acquire_then_terminated)
+    out = tmp_path / "shot.h5"
+    res = runner.invoke(app, ["acquire", "--port", PORT, "--rig", RIG, "--out", str(out),
+                              "--no-figure", "--quiet"])
+    assert res.exit_code == 143, res.output
+    assert res.output.strip() == (f"interrupted (SIGTERM) after the shot was recorded: {out} "
+                                  f"is complete")
+    assert read_trace(out).meta["complete"] is True
