@@ -72,8 +72,8 @@ def clean_errors(func):
                 msg = f"missing key {msg}"
             typer.echo(f"error: {msg}", err=True)
             raise typer.Exit(1) from None
-        except (click.exceptions.Exit, click.ClickException, click.Abort):
-            raise  # typer's own exits and usage errors
+        except (typer.Exit, click.exceptions.Exit, click.ClickException, click.Abort):
+            raise  # typer's own exits (also a command's deliberate exit status), usage errors
         except MemoryError:
             typer.echo("error: out of memory (MemoryError): the request is too large for "
                        "this machine", err=True)
@@ -1091,10 +1091,16 @@ def qc_cmd(
     operator: Annotated[str | None, typer.Option(
         help="operator name (default: lot.toml or the traces)")] = None,
     pdf: Annotated[bool, typer.Option("--pdf/--no-pdf", help="write the PDF report")] = True,
+    strict: Annotated[bool, typer.Option(
+        "--strict", help="exit status by verdict: 0 PASS, 3 FAIL, 4 INCOMPLETE (for scripts; "
+                         "without it 0 whatever the verdict)")] = False,
     quiet: Annotated[bool, typer.Option(help="no progress display")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
-    """Batch QC of a lot: analyse every trace, identify as the spec asks, verdict, report."""
+    """Batch QC of a lot: analyse every trace, identify as the spec asks, verdict, report.
+
+    Exit status 0 (the lot was evaluated), 1 bad input; with --strict 3 for a FAIL and 4
+    for an INCOMPLETE verdict."""
     from labqc.qc import run_qc
     from labqc.qc.console import progress_printer, qc_text
 
@@ -1110,8 +1116,14 @@ def qc_cmd(
         done()
     if as_json:
         typer.echo(json.dumps(to_jsonable(res.summary())))
-        return
-    typer.echo(qc_text(res))
+    else:
+        typer.echo(qc_text(res))
+    if strict and res.verdict in QC_EXIT:
+        raise typer.Exit(QC_EXIT[res.verdict])
+
+
+#: ``labqc qc --strict`` exit status per verdict (0 for PASS).
+QC_EXIT = {"fail": 3, "incomplete": 4}
 
 
 @app.command("demo")
