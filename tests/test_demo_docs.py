@@ -110,7 +110,10 @@ def test_guide_replay(workdir, monkeypatch):
     csv_json = json.loads(outs[4])
     assert csv_json["contact"]["onset_method"].startswith("surface")
     res = json.loads((workdir / "archive" / "lot-A.json").read_text())
-    assert res["verdict"] == "incomplete" and res["counts"]["valid"] == 2, res["reasons"]
+    assert res["verdict"] == "incomplete" and res["counts"]["valid"] == 1, res["reasons"]
+    assert res["counts"]["replays"] == 1 and res["reasons"][0] == (
+        "S1_2.h5 (specimen S1): excluded: a replay of S1_1.h5 of this lot: not an independent "
+        "impact")
     digest = hashlib.sha256((workdir / "archive/lot-A/S1_1.h5").read_bytes()).hexdigest()
     assert outs[-2].split()[0] == digest and outs[-1].strip() == digest
 
