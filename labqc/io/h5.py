@@ -514,7 +514,11 @@ def _close_quietly(f) -> None:
 
 def set_root_attrs(path, attrs: dict[str, Any]) -> None:
     """Add or replace root attributes of a finished trace file (stored as the writer does:
-    dicts and lists as JSON text, None values skipped)."""
+    dicts and lists as JSON text, None values skipped).
+
+    This reopens the file outside SWMR mode: a process killed meanwhile leaves HDF5's "open
+    for writing" flag set (the readers then recover the file from an in-memory copy). The
+    acquisition does not use it: the writer declares every final attribute up front."""
     import h5py
 
     with h5py.File(Path(path), "r+") as f:
