@@ -24,8 +24,13 @@ from labqc.acquisition.check import check_at_rest
 from labqc.acquisition.ports import launcher_url_for, sim_port_for_rig
 from labqc.acquisition.quicklook import quicklook
 from labqc.acquisition.result import AcquisitionResult
-from labqc.acquisition.settings import (AcquisitionError, AcquisitionSettings, Terminated,
-                                        interruption_reason)
+from labqc.acquisition.settings import (
+    PENDING_SIGNALS,
+    AcquisitionError,
+    AcquisitionSettings,
+    interruption_reason,
+    raise_pending_interrupt,
+)
 from labqc.acquisition.shot import Interrupted, Shot
 from labqc.errors import LabqcError
 from labqc.rig import Rig, load_rig
@@ -53,27 +58,33 @@ def sensor_driver(rig: Rig) -> type:
 
 @contextlib.contextmanager
 def terminate_as_interrupt():
-    """While inside: SIGTERM and SIGHUP raise :class:`Terminated` (a KeyboardInterrupt) in
-    the main thread, so a terminated shot is finished like a Ctrl-C one (file kept, marked
-    incomplete, launcher made SAFE). Handlers set by the application are left alone; the
-    previous ones are restored on leaving."""
+    """While inside: SIGINT, SIGTERM and SIGHUP are deferred to the recording loop's next
+    safe point (:func:`raise_pending_interrupt`), where they raise a KeyboardInterrupt, so a
+    terminated or interrupted shot is finished the same way (file kept, marked incomplete,
+    launcher made SAFE). Raising from the handler itself could land inside a finaliser or a
+    weakref callback, where Python only prints the exception and goes on. Handlers set by
+    the application are left alone; the previous ones are restored on leaving, and a signal
+    still pending then is raised."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def _raise(signum, _frame):
-        raise Terminated(signum)
+    def _defer(signum, _frame):
+        PENDING_SIGNALS.append(signum)
 
     old = {}
-    for name in ("SIGTERM", "SIGHUP"):
+    for name, default in (("SIGINT", signal.default_int_handler), ("SIGTERM", signal.SIG_DFL),
+                          ("SIGHUP", signal.SIG_DFL)):
         num = getattr(signal, name, None)
-        if num is not None and signal.getsignal(num) in (signal.SIG_DFL, None):
-            old[num] = signal.signal(num, _raise)
+        if num is not None and signal.getsignal(num) in (default, signal.SIG_DFL, None):
+            old[num] = signal.signal(num, _defer)
+    PENDING_SIGNALS.clear()
     try:
         yield
     finally:
         for num, handler in old.items():
             signal.signal(num, handler)
+    raise_pending_interrupt()
 
 
 def acquire(port: str, rig: Rig | str | Path, out: str | Path, *,

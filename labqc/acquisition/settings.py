@@ -4,13 +4,15 @@
 from __future__ import annotations
 
 import math
+import signal
 from dataclasses import dataclass
 from typing import Any
 
 from drivers.sensor import STREAM_MODES
 from labqc.errors import LabqcError
 
-__all__ = ["AcquisitionSettings", "AcquisitionError", "Terminated", "interruption_reason"]
+__all__ = ["AcquisitionSettings", "AcquisitionError", "Terminated", "interruption_reason",
+           "PENDING_SIGNALS", "raise_pending_interrupt"]
 
 
 class AcquisitionError(LabqcError):
@@ -101,3 +103,18 @@ class AcquisitionSettings:
         if "outputs" in known:
             known["outputs"] = tuple(known["outputs"])
         return cls(**known)
+
+
+#: Signals caught during a shot (:func:`labqc.acquisition.run.terminate_as_interrupt`),
+#: raised at the recording loop's next safe point.
+PENDING_SIGNALS: list[int] = []
+
+
+def raise_pending_interrupt() -> None:
+    """Raise a signal caught during the shot (Ctrl-C as KeyboardInterrupt, SIGTERM/SIGHUP as
+    :class:`Terminated`) -- called by the recording loop between reads, where the file and
+    the devices are in a consistent state."""
+    if PENDING_SIGNALS:
+        num = PENDING_SIGNALS[0]
+        PENDING_SIGNALS.clear()
+        raise KeyboardInterrupt() if num == signal.SIGINT else Terminated(num)

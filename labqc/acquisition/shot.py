@@ -20,7 +20,11 @@ from labqc.acquisition.append import append_block
 from labqc.acquisition.check import check_identity
 from labqc.acquisition.convert import Converter, cat_blocks, slice_block
 from labqc.acquisition.quicklook import detect_contact
-from labqc.acquisition.settings import AcquisitionError, AcquisitionSettings
+from labqc.acquisition.settings import (
+    AcquisitionError,
+    AcquisitionSettings,
+    raise_pending_interrupt,
+)
 from labqc.acquisition.stop import StopRule
 from drivers.errors import DriverError
 from drivers.launcher import Launcher
@@ -94,6 +98,7 @@ class Shot:
         silence."""
         last_data = time.monotonic()
         while True:
+            raise_pending_interrupt()  # a deferred Ctrl-C / SIGTERM stops the shot here
             s = self.sensor.read_samples(timeout=0.05)
             if s.n:
                 last_data = time.monotonic()
