@@ -79,3 +79,36 @@ def test_incomplete_lot_stays_out_of_the_register_unless_asked(tmp_path):
     res = run_qc(lot, spec, out=tmp_path / "b.pdf", register=reg, pdf=False, workers=1,
                  register_incomplete=True)
     assert [e["lot"] for e in read_register(reg)] == ["INC-1"]
+
+
+def test_eight_concurrent_labqc_qc_runs_keep_all_eight_lots(tmp_path):
+    """The must-show of the issue, as a lab meets it: 8 ``labqc qc`` processes at once, one
+    register. (Each lot is one synthetic trace with a measured-quantity spec.)"""
+    import subprocess
+    import sys
+
+    from labqc.qc.synthetic import write_synthetic_lot
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[product]\nname = 'x'\ncode = 'CON'\n[conditions]\nR_m = 0.025\n"
+                    "M_kg = 6.28\nV_min_m_s = 0.2\nV_max_m_s = 0.4\nthickness_m = inf\n"
+                    "[sampling]\nspecimens = 1\nimpacts_per_specimen = 1\n"
+                    "[measured]\nu_max = { min = 1e-3, max = 1e-2 }\n")
+    reg = tmp_path / "register.jsonl"
+    procs = []
+    for k in range(8):
+        lot = tmp_path / f"lot{k}"
+        # a distinct foam per lot: identical samples would be refused as duplicates
+        write_synthetic_lot(lot, {"S1": {"E_inf": 165e3 * (1 + 0.01 * k), "gamma": 0.97,
+                                         "tau": 0.76}}, velocities=(0.285,), lot_id=f"C{k}")
+    for k in range(8):
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "labqc", "qc", str(tmp_path / f"lot{k}"), "--spec",
+             str(spec), "--register", str(reg), "--no-pdf", "--workers", "1", "--quiet",
+             "--out", str(tmp_path / f"r{k}.pdf")], stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True))
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+    lots = sorted(e["lot"] for e in read_register(reg))
+    assert lots == [f"C{k}" for k in range(8)], f"register holds {lots}"
