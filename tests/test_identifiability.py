@@ -90,3 +90,28 @@ def test_identify_reports_it_in_json_and_text():
     rep = idn.summary()["identifiability"]
     assert rep["not_determined"] == [], rep["text"]
     assert rep["text"].startswith("determined: ")
+
+
+def test_qc_band_on_an_undetermined_parameter_is_incomplete_not_pass(tmp_path):
+    """SRKV from one impact without Y: tau's 95 % interval spans a factor ~40, wider than the
+    band, so a tau band gives INCOMPLETE with the reason and the remedy; with Y from the spec
+    the same lot is judged (PASS)."""
+    from labqc.qc import parse_spec, run_qc
+    from labqc.qc.synthetic import write_synthetic_lot
+
+    lot = tmp_path / "lot"
+    write_synthetic_lot(lot, {"S1": {"E_inf": 165e3, "gamma": 0.97, "tau": 0.76}},
+                        velocities=(0.285,), lot_id="ID-1")
+    text = ("[product]\nname = 'x'\ncode = 'IDF'\n[conditions]\nR_m = 0.025\nM_kg = 6.28\n"
+            "V_min_m_s = 0.2\nV_max_m_s = 0.4\nthickness_m = inf\n[sampling]\nspecimens = 1\n"
+            "impacts_per_specimen = 1\n[identification]\nmodel = 'SRKV'\n{aux}"
+            "[identification.bands]\ntau = {{ min = 0.3, max = 1.5 }}\n")
+    res = run_qc(lot, parse_spec(text.format(aux=""), source="a.toml"), out=tmp_path / "a.pdf",
+                 register=None, pdf=False, workers=1)
+    assert res.verdict == "incomplete", res.reasons
+    assert any("specimen S1: tau is not" in r and "can neither pass nor fail" in r
+               and "indentation-relaxation" in r for r in res.reasons), res.reasons
+    res = run_qc(lot, parse_spec(text.format(aux="Y_Pa = 165e3\nY_rel_std = 0.02\n"),
+                                 source="b.toml"), out=tmp_path / "b.pdf", register=None,
+                 pdf=False, workers=1)
+    assert res.verdict == "pass", res.reasons

@@ -508,13 +508,22 @@ def _judge(spec: ProductSpec, lot: LotInput, specimens: tuple[SpecimenResult, ..
     if ispec is not None:
         identified = [s for s in specimens if s.identification is not None]
         for band in ispec.bands:
+            # a band on a parameter the impacts do not determine can neither pass nor fail
+            open_ = {s.id: _undetermined(s, band) for s in identified}
             if band.applies_to == "specimen":
                 for s in identified:
+                    if open_[s.id]:
+                        spec_inc[s.id].append(open_[s.id])
+                        continue
                     checks_by_spec[s.id].append(check_band(band, s.value(band.quantity),
                                                            f"specimen {s.id}", s.id))
             else:
                 vals = [s.value(band.quantity) for s in identified]
-                if vals:
+                why = [w for w in open_.values() if w]
+                if why:
+                    incomplete.append(f"lot {lot.lot_id}: the lot band on {band.quantity} "
+                                      f"cannot be checked: {why[0]}")
+                elif vals:
                     lot_checks.append(check_band(band, describe(vals).mean,
                                                  f"lot {lot.lot_id}", None))
 
@@ -554,6 +563,33 @@ def _judge(spec: ProductSpec, lot: LotInput, specimens: tuple[SpecimenResult, ..
                      lot_stats=lot_stats, checks=all_checks, verdict=verdict,
                      reasons=tuple(fail + incomplete), failures=tuple(fail),
                      notes=tuple(dict.fromkeys(notes)))
+
+
+def _undetermined(s: SpecimenResult, band: Band) -> str:
+    """Why specimen ``s``'s identified parameter cannot be checked against ``band``, or "".
+
+    It cannot when its impacts do not determine it (:mod:`labqc.identify.identifiability`:
+    relative uncertainty above 100 %), or when its 95 % interval is wider than the band
+    itself (the data do not resolve the band: any verdict would be the estimate's noise)."""
+    name = band.quantity
+    rep = s.identification.identifiability
+    par = rep.get("parameters", {}).get(name)
+    if not par:
+        return ""
+    lo, hi = s.identification.intervals.get(name, (math.nan, math.nan))
+    advice = " or ".join(rep.get("advice", [])) or "auxiliary data or impacts at other velocities"
+    if par.get("status") == "not determined":
+        why = "is not determined by its impacts"
+    elif (band.min is not None and band.max is not None and math.isfinite(hi - lo)
+          and hi - lo > band.max - band.min):
+        why = (f"is not resolved to its band {_band_text(band)} (the 95 % interval is wider "
+               "than the band)")
+    else:
+        return ""
+    if not rep.get("advice"):  # the parameter alone is the problem: name the usual remedies
+        advice = "auxiliary data (a relaxation or creep test) or impacts at other velocities"
+    return (f"specimen {s.id}: {name} {why}: 95 % interval {lo:.3g} … {hi:.3g}, so its band "
+            f"can neither pass nor fail; add {advice}")
 
 
 def _verification_text(ver) -> str:
