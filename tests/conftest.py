@@ -3,6 +3,13 @@
 import os
 
 import pytest
+from hypothesis import settings
+
+# CI runs the generated-input tests on a fixed sequence of examples (derandomized, no example
+# database), so a green run is reproducible; a developer's runs keep exploring new examples
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture(scope="session", autouse=True)

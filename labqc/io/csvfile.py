@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -103,6 +104,8 @@ def read_csv_rows(path, *, delimiter: str = ",", what: str = "file", strict_meta
 
 #: Largest header block (comments, meta, header row) the fast reader scans [lines].
 _HEAD_LINES = 1000
+#: A line whose first non-blank character is not '#' but which holds one later.
+_MIDLINE_HASH = re.compile(rb"(?m)^[ \t]*[^#\s][^\n]*#")
 
 
 def _read_columns_fast(path: Path, delimiter: str):
@@ -136,6 +139,11 @@ def _read_columns_fast(path: Path, delimiter: str):
     except (OSError, UnicodeDecodeError):
         return None  # the slow reader gives the message
     if header is None:
+        return None
+    try:  # '#' starts a comment only at the start of a line; pandas would cut a cell there
+        if _MIDLINE_HASH.search(path.read_bytes()):
+            return None
+    except OSError:
         return None
     # pandas 3 parses round-trip by default (and deprecates the option); pandas 2 needs it
     exact = {"float_precision": "round_trip"} if pd.__version__.startswith("2.") else {}
