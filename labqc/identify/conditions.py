@@ -114,10 +114,8 @@ class RigSetup:
             "thickness": spec.thickness, "radius": spec.radius, "nu": spec.nu,
             "base": spec.base, "source": str(getattr(rig, "source", "") or "calibration"),
         }
-        given = {k: v for k, v in overrides.items() if v is not None}
-        if "thickness" in given and "radius" not in given and _isinf(given["thickness"]):
-            given["radius"] = math.inf
-        values.update(given)
+        # an infinite thickness drops the rig's radius in __post_init__ (the half-space rule)
+        values.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**values)
 
     #: the earlier name of :meth:`from_rig`

@@ -28,7 +28,7 @@ import numpy as np
 
 from labqc.errors import LabqcError
 from labqc.library.groups import check_model
-from labqc.materials.registry import ShapeNodes, master_curve_models, model_info
+from labqc.materials.registry import COORDINATES, ShapeNodes, master_curve_models, model_info
 
 __all__ = [
     "Axis",
@@ -47,7 +47,6 @@ __all__ = [
 ]
 
 KINDS = ("halfspace", "layer-bonded", "layer-frictionless")
-COORDINATES = ("log10", "log1m", "linear")
 
 
 
