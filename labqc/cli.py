@@ -542,12 +542,9 @@ def analyse_cmd(
 
         cal, rig_source = load_rig(rig), str(rig)
     else:
-        toml = (tr.meta.get("calibration") or {}).get("rig_toml") if isinstance(
-            tr.meta.get("calibration"), dict) else None
-        if toml:
-            from labqc.calibration import parse_rig
+        from labqc.rig import stored_rig
 
-            cal, rig_source = parse_rig(toml, source=f"{path} (stored)"), f"{path} (stored)"
+        cal, rig_source = stored_rig(tr.meta, str(path))
     if readings:
         if cal is None:
             raise ValueError("--readings needs the sensor calibration: give --rig")

@@ -79,6 +79,7 @@ __all__ = [
     "parse_rig",
     "reference_rig",
     "reference_rig_path",
+    "stored_rig",
 ]
 
 #: Impactor profiles: the exact sphere (Sneddon) and Hertz's paraboloid.
@@ -539,6 +540,17 @@ def _sensor_path(ref: str, file: str, base_dir: Path | None, untrusted: bool) ->
             f"{file}: rig.sensor_file = {ref!r} is outside the data file's folder {base}; a "
             f"stored rig text may name only a sensor file beside it; give --rig")
     return target
+
+
+def stored_rig(meta: dict[str, Any] | None, name: str) -> tuple[Rig, str] | tuple[None, None]:
+    """The rig file stored in an acquired trace (its ``/calibration`` ``rig_toml``) and the
+    source label ``"<name> (stored)"``, or ``(None, None)`` when the trace holds none
+    (a CSV trace)."""
+    cal = (meta or {}).get("calibration")
+    if isinstance(cal, dict) and cal.get("rig_toml"):
+        src = f"{name} (stored)"
+        return parse_rig(cal["rig_toml"], source=src), src
+    return None, None
 
 
 def _rig_from_data(data: dict[str, Any], file: str, sha: str, base_dir: Path | None,

@@ -31,7 +31,7 @@ from labqc.identify.result import Identification
 from labqc.identify.verification import VerificationThresholds, verify
 from labqc.io import read_trace
 from labqc.materials.registry import model_info
-from labqc.rig import load_rig, parse_rig
+from labqc.rig import load_rig, stored_rig
 from labqc.signal import AnalysisSettings, RigParams, analyse_impact
 
 __all__ = ["identify", "identify_traces", "impact_from_trace", "aux_priors",
@@ -221,15 +221,6 @@ class TracesIdentification:
         return out
 
 
-def _stored_rig(trace):
-    """The rig file stored in an acquired ``.h5`` trace, with its source, or (None, None)."""
-    cal = (trace.meta or {}).get("calibration")
-    if isinstance(cal, dict) and cal.get("rig_toml"):
-        src = f"{trace.meta.get('source', 'trace')} (stored)"
-        return parse_rig(cal["rig_toml"], source=src), src
-    return None, None
-
-
 def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] | None = None,
                     aux: dict[str, Any] | None = None, relaxation=None, creep=None,
                     surface_position: float | None = None, fit_onset: bool = False,
@@ -283,7 +274,7 @@ def identify_traces(traces, model: str, *, rig=None, overrides: dict[str, Any] |
     elif rig is not None:
         rig_obj, rig_source = rig, rig.source or "rig"
     else:
-        rig_obj, rig_source = _stored_rig(trs[0])
+        rig_obj, rig_source = stored_rig(trs[0].meta, (trs[0].meta or {}).get("source", "trace"))
     over = dict(overrides or {})
     if rig_obj is not None:
         setup = RigSetup.from_rig(rig_obj, **over)
