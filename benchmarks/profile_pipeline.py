@@ -570,7 +570,7 @@ def shown_help(repeats: int) -> dict:
             "'matplotlib', 'dask') if m in sys.modules])")
     heavy = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True).stdout.strip()
-    return {"skip": "lazy imports: `labqc --help` (already in labqc/cli.py)",
+    return {"skip": "lazy imports: `labqc --help` (already in labqc/cli/)",
             "before": None, "after": statistics.median(ts), "unit": "s per process",
             "same": heavy == "[]",
             "how": f"median of {repeats}; bare `python -c pass` {bare:.3f} s; heavy modules "

@@ -15,6 +15,18 @@ from typing import Annotated, Any
 import typer
 
 from labqc._json import to_jsonable  # noqa: F401  (used by every --json command)
+from labqc.cli.common import (  # noqa: F401  (labqc.cli.clean_errors etc. stay importable)
+    _model_words,
+    _ModelHelp,
+    _print_shot,
+    _progress_printer,
+    _refuse_existing,
+    _simulation_progress,
+    check_numbers,
+    check_out_file,
+    clean_errors,
+    parse_params,
+)
 
 app = typer.Typer(
     name="labqc",
@@ -42,144 +54,6 @@ def _root(
     ] = False,
 ) -> None:
     """Viscoelastic characterisation and QC of polymer foams by low-velocity sphere impact."""
-
-
-def clean_errors(func):
-    """Turn errors into one line on stderr and exit status 1 (no traceback).
-
-    Bad input (``LabqcError``, ``ValueError``, ``OSError`` ...) prints its message; any other
-    exception that escapes a command (a bug, a library failing in a way labqc did not
-    foresee) prints ``error: <type>: <message>`` as a last resort. Numpy floating-point
-    RuntimeWarnings (overflow, invalid value) are not shown: the results carry their own
-    validity checks and warnings.
-    """
-
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        import warnings
-
-        import click
-
-        from labqc.errors import LabqcError
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                return func(*args, **kwargs)
-        except (LabqcError, ValueError, NotImplementedError, OSError, KeyError) as exc:
-            msg = str(exc) or exc.__class__.__name__
-            if isinstance(exc, KeyError):
-                msg = f"missing key {msg}"
-            typer.echo(f"error: {msg}", err=True)
-            raise typer.Exit(1) from None
-        except (typer.Exit, click.exceptions.Exit, click.ClickException, click.Abort):
-            raise  # typer's own exits (also a command's deliberate exit status), usage errors
-        except MemoryError:
-            typer.echo("error: out of memory (MemoryError): the request is too large for "
-                       "this machine", err=True)
-            raise typer.Exit(1) from None
-        except Exception as exc:  # noqa: BLE001 - last resort: one line, not a traceback
-            first = (str(exc) or "").strip().splitlines()
-            typer.echo(f"error: {type(exc).__name__}: {first[0] if first else 'no message'} "
-                       "(unexpected; please report it with the command)", err=True)
-            raise typer.Exit(1) from None
-
-    return wrapper
-
-
-def check_numbers(**limits) -> None:
-    """Validate CLI numbers before any work: ``name=(value, lo, hi, unit[, lo_closed])``;
-    value None is allowed (option not given); else finite and lo < value <= hi (lo <= value
-    with ``lo_closed``), or one clear message naming the option and the allowed range."""
-    for name, (value, lo, hi, unit, *closed) in limits.items():
-        if value is None:
-            continue
-        lo_closed = bool(closed and closed[0])
-        flag = "--" + name.replace("_", "-")
-        u = f" {unit}" if unit else ""
-        ok_lo = value >= lo if lo_closed else value > lo
-        if not (math.isfinite(value) and ok_lo and value <= hi):
-            raise ValueError(f"{flag} must be a finite number in {'[' if lo_closed else '('}"
-                             f"{lo:g}, {hi:g}]{u}, got {value:g}")
-
-
-def check_out_file(path: str, option: str) -> None:
-    """Refuse an output file path before the work: a folder, a path below a file, or a
-    folder that cannot be written (missing folders are created by the writers)."""
-    import os
-    from pathlib import Path
-
-    p = Path(path)
-    if p.is_dir():
-        raise ValueError(f"{option} {path} is a folder; give the file to write")
-    parent = p.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ValueError(f"{option} {path}: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"{option} {path}: the folder {parent} is not writable")
-
-
-def _model_words() -> dict[str, str]:
-    """Model lists for help texts, from the model registry (imported only when a help text
-    is shown: importing the CLI stays light)."""
-    import labqc.materials  # noqa: F401  (registers the built-in models)
-    from labqc.identify.priors import models_with
-    from labqc.library.plots import plot_kinds
-    from labqc.materials.registry import master_curve_models, model_info, registered_models
-
-    mc = master_curve_models()
-    infos = [model_info(m) for m in mc]
-    moduli: dict[str, list[str]] = {}
-    for i in infos:
-        moduli.setdefault(i.modulus, []).append(i.key)
-    no_shape = [i.key for i in infos if i.shape is None]
-    fixed = [f"{f} ({i.key}: {i.param(f).doc or f} {i.param(f).range_text()})"
-             for i in infos for f in i.fixed]
-    return {
-        "models": ", ".join(mc),
-        "all_models": ", ".join(registered_models()),
-        "shapes": ", ".join(f"{i.shape} ({i.key})" for i in infos if i.shape)
-                  + (f"; none for {', '.join(no_shape)}" if no_shape else ""),
-        "moduli": ", ".join(f"{k} ({', '.join(v)})" for k, v in moduli.items()),
-        "Y_models": ", ".join(models_with("Y_eq")),
-        "lambda_models": ", ".join(models_with("lambda_over_E0")),
-        "beta_models": ", ".join(models_with("beta")),
-        "creep_models": " or ".join((*models_with("lambda_over_E0"), *models_with("beta"))),
-        "fixed": "; ".join(fixed) or "no registered model has one",
-        "charts": ", ".join(k for k in plot_kinds() if k.endswith("-chart")),
-    }
-
-
-class _ModelHelp(typer.core.TyperCommand):
-    """A command whose help texts name the registered models: ``{models}``, ``{shapes}``
-    ... (:func:`_model_words`) are filled in when the help is shown."""
-
-    def format_help(self, ctx, formatter):
-        words = _model_words()
-        for p in self.params:
-            text = getattr(p, "help", None)
-            if text and "{" in text:
-                for k, v in words.items():
-                    text = text.replace("{" + k + "}", v)
-                p.help = text
-        return super().format_help(ctx, formatter)
-
-
-def parse_params(items: list[str] | None) -> dict[str, float]:
-    """Parse ``KEY=VALUE`` strings into floats, with a clear message on malformed input."""
-    out: dict[str, float] = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(f"parameter {item!r} must have the form KEY=VALUE, e.g. tau=0.76")
-        try:
-            out[key] = float(value)
-        except ValueError:
-            raise ValueError(f"parameter {key}: {value!r} is not a number") from None
-    return out
 
 
 @app.command(cls=_ModelHelp)
@@ -291,86 +165,6 @@ def _check_simulation_numbers(model: str, params: dict[str, float], **given) -> 
         if p.unit == "Pa" and v is not None and not (math.isfinite(v) and lo <= v <= hi):
             raise ValueError(f"-p {p.name} (a modulus) must be a finite number in "
                              f"[{lo:g}, {hi:g}] Pa, got {v:g}")
-
-
-def _progress_printer(quiet: bool):
-    """A throttled one-line progress display on stderr for acquire/replay."""
-    import time as _time
-
-    state = {"last": 0.0, "shown": False}
-
-    def show(info: dict[str, Any]) -> None:
-        if quiet:
-            return
-        now = _time.monotonic()
-        if now - state["last"] < 0.1:
-            return
-        state["last"], state["shown"] = now, True
-        if info.get("phase") == "pretrigger":
-            line = f"pre-trigger {info['n']}/{info['of']} samples"
-        else:
-            line = (f"recording t={info['t']:7.3f} s  {info['n']:7d} samples  "
-                    f"lost {info['lost']}  invalid {info['invalid']}  "
-                    f"x={1e3 * info['x']:8.3f} mm")
-        typer.echo("\r" + line.ljust(78), nl=False, err=True)
-
-    def done() -> None:
-        if state["shown"]:
-            typer.echo("", err=True)
-            state["shown"] = False
-
-    return show, done
-
-
-def _simulation_progress(quiet: bool):
-    """A throttled one-line count of the simulations done, on stderr (design)."""
-    import time as _time
-
-    state = {"last": 0.0, "shown": False}
-
-    def show(n: int, x: float, elapsed: float) -> None:
-        now = _time.monotonic()
-        if quiet or now - state["last"] < 0.5:
-            return
-        state["last"], state["shown"] = now, True
-        typer.echo(f"\rsimulated {n:4d} impacts ({elapsed:6.1f} s), last at tau/theta = "
-                   f"{x:.4g}".ljust(70), nl=False, err=True)
-
-    def done() -> None:
-        if state["shown"]:
-            typer.echo("", err=True)
-
-    return show, done
-
-
-def _print_shot(res, as_json: bool) -> None:
-    if as_json:
-        typer.echo(json.dumps(to_jsonable(res.summary())))
-        return
-    typer.echo(f"trace      {res.path} ({res.status}: {res.end_reason})")
-    typer.echo(f"samples    {res.n_samples} at {res.sample_rate:g} Hz, lost {res.n_lost}, "
-               f"invalid {res.n_invalid}")
-    c = res.contact
-    if c:
-        typer.echo(f"contact    {c['t_start']:.4f} .. {c['t_end']:.4f} s ({c['method']}), "
-                   f"x_max {1e3 * c['x_max']:.3f} mm, V_in {c['V_in']:.3f} m/s, "
-                   f"V_out {c['V_out']:.3f} m/s")
-    else:
-        typer.echo("contact    none detected: check the shot")
-    if res.quicklook:
-        typer.echo(f"figure     {res.quicklook}")
-
-
-def _refuse_existing(out: str, overwrite: bool) -> None:
-    """A recorded trace is never replaced by accident."""
-    from pathlib import Path
-
-    p = Path(out)
-    if p.is_dir():
-        raise ValueError(f"--out {out} is a folder; give the trace file to write (.h5)")
-    if p.exists() and not overwrite:
-        raise ValueError(f"{out} exists; a recorded trace is not replaced (choose another "
-                         "--out, or --overwrite to replace it)")
 
 
 @app.command("acquire")
@@ -1056,96 +850,20 @@ def identify_creep_cmd(
         typer.echo(f"warning: {note}")
 
 
-@app.command("qc")
-@clean_errors
-def qc_cmd(
-    lot_dir: Annotated[str, typer.Argument(
-        help="lot folder: one trace file (.h5, .hdf5, .csv) per impact, optional lot.toml")],
-    spec: Annotated[str, typer.Option(
-        "--spec", help="product spec (TOML), e.g. calibration/specs/sylomer-sr110d.toml")],
-    out: Annotated[str | None, typer.Option(
-        "--out", help="PDF report (default reports/<product>-<lot>.pdf); the JSON results and "
-                      "the CSV table go beside it")] = None,
-    workers: Annotated[int | None, typer.Option(
-        help="local worker processes (default: all CPUs; 1 = in this process)")] = None,
-    scheduler: Annotated[str | None, typer.Option(
-        help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (needs labqc[dist])")] = None,
-    rig: Annotated[str | None, typer.Option(
-        "--rig", help="rig calibration file for every trace (needed for CSV traces; default: "
-                      "the calibration stored in each .h5 trace)")] = None,
-    register: Annotated[str, typer.Option(
-        help="lot register (JSON lines) for the control charts: 'default' = "
-             "register-<product>.jsonl beside the report, 'none' = no history, or a file")
-    ] = "default",
-    register_incomplete: Annotated[bool, typer.Option(
-        "--register-incomplete", help="enter the lot into the register even when its verdict "
-                                      "is INCOMPLETE (default: only PASS and FAIL lots)")] = False,
-    refine: Annotated[bool | None, typer.Option(
-        "--refine/--no-refine", help="full-trace refinement of the identification "
-                                     "(default: as the spec says)")] = None,
-    lot: Annotated[str | None, typer.Option(
-        help="lot ID (default: lot.toml, the traces' lot_id, else the folder name)")] = None,
-    operator: Annotated[str | None, typer.Option(
-        help="operator name (default: lot.toml or the traces)")] = None,
-    pdf: Annotated[bool, typer.Option("--pdf/--no-pdf", help="write the PDF report")] = True,
-    strict: Annotated[bool, typer.Option(
-        "--strict", help="exit status by verdict: 0 PASS, 3 FAIL, 4 INCOMPLETE (for scripts; "
-                         "without it 0 whatever the verdict)")] = False,
-    quiet: Annotated[bool, typer.Option(help="no progress display")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-) -> None:
-    """Batch QC of a lot: analyse every trace, identify as the spec asks, verdict, report.
+def _register_command_modules() -> None:
+    """Commands that live in their own module ``labqc/cli/<name>.py`` (any module not
+    starting with ``_`` besides :mod:`labqc.cli.common`) add themselves through their
+    ``register(app)`` function. Such modules import nothing heavy at module level."""
+    import importlib
+    import pkgutil
 
-    Exit status 0 (the lot was evaluated), 1 bad input; with --strict 3 for a FAIL and 4
-    for an INCOMPLETE verdict."""
-    from labqc.qc import run_qc
-    from labqc.qc.console import progress_printer, qc_text
-
-    if out is not None:
-        check_out_file(out, "--out")  # before the lot is analysed, not after
-    show, done = progress_printer(not (quiet or as_json))
-    try:
-        res = run_qc(lot_dir, spec, out=out, register=register, pdf=pdf, rig=rig,
-                     register_incomplete=register_incomplete,
-                     workers=workers, scheduler=scheduler, refine=refine, lot_id=lot,
-                     operator=operator, progress=show)
-    finally:
-        done()
-    if as_json:
-        typer.echo(json.dumps(to_jsonable(res.summary())))
-    else:
-        typer.echo(qc_text(res))
-    if strict and res.verdict in QC_EXIT:
-        raise typer.Exit(QC_EXIT[res.verdict])
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name.startswith("_") or info.name == "common":
+            continue
+        importlib.import_module(f"{__name__}.{info.name}").register(app)
 
 
-#: ``labqc qc --strict`` exit status per verdict (0 for PASS).
-QC_EXIT = {"fail": 3, "incomplete": 4}
-
-
-@app.command("demo")
-@clean_errors
-def demo_cmd(
-    out: Annotated[str, typer.Option("--out", help="output folder (created)")] = "labqc-demo",
-    defect: Annotated[bool, typer.Option(
-        "--defect", help="make specimen S2 out of spec: the report then fails the lot")] = False,
-    workers: Annotated[int | None, typer.Option(
-        help="QC worker processes (default: all CPUs; 1 = in this process)")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-) -> None:
-    """Simulated rig -> a lot of 3 x 3 impacts -> analysis -> identification -> PDF report."""
-    from labqc.qc.console import demo_text
-    from labqc.qc.demo import run_demo
-
-    def say(line: str) -> None:
-        if not as_json:
-            typer.echo(line, err=True)
-
-    res = run_demo(out, defect=defect, workers=workers, progress=say)
-    if as_json:
-        typer.echo(json.dumps(to_jsonable(res.summary())))
-        return
-    typer.echo(demo_text(res))
+_register_command_modules()
 
 
 def main() -> None:  # console-script entry point
