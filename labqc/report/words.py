@@ -1,0 +1,29 @@
+"""Words and units the report pages share: quantity labels, SI units, display units."""
+
+from __future__ import annotations
+
+from labqc.materials.registry import model_info, registered_models
+from labqc.qc.spec import MEASURED_QUANTITIES
+
+__all__ = ["MAIN_QUANTITIES"]
+
+#: Measured quantities shown in the summary tables (banded ones are added).
+MAIN_QUANTITIES = ("V", "u_max", "t_u", "restitution", "energy_return", "peak_g")
+_UNITS = {"V": "m/s", **{k: v[0] for k, v in MEASURED_QUANTITIES.items()}}
+_LABEL = {"V": "V", "u_max": "u_max", "t_u": "t_u", "a_max": "a_max", "peak_g": "peak g",
+          "v_final": "v_final", "restitution": "Π_rest", "energy_return": "en. return",
+          "t_contact": "t_contact", "energy_absorbed": "E_abs", "force_max": "F_max"}
+
+
+def _u(q: str, spec_model: str | None = None) -> str:
+    if q in _UNITS:
+        return _UNITS[q]
+    if spec_model and spec_model in registered_models():
+        units = model_info(spec_model).units  # identified and fixed parameters
+        if q in units:
+            return units[q]
+    return ""
+
+
+def _disp_unit(unit: str) -> str:
+    return {"m": "mm", "s": "ms", "Pa": "kPa", "1": "–", "": "–"}.get(unit, unit)
