@@ -12,6 +12,13 @@ with ``time_s,position_m``) and, optionally, a manifest ``lot.toml``::
     Y_Pa = 162e3               # e.g. from the lot's indentation relaxation test
     Y_rel_std = 0.02
 
+    [conditions]               # optional: how this lot was tested (shown in the report)
+    standard = "ISO 6603-2 (adapted)"
+    conditioning_temperature_C = 23.1
+    conditioning_humidity_percent = 49
+    conditioning_time_h = 24
+    density_kg_m3 = 112
+
 The specimen of a trace is the file's ``specimen_id`` attribute (set by ``labqc acquire
 --specimen``); without it, the file name ``<specimen>_<n>.<ext>`` (or ``<specimen>-<n>``)
 gives the specimen and the impact number; otherwise the file is a specimen of its own.
@@ -140,14 +147,41 @@ def _h5_attrs(path: Path) -> dict[str, Any]:
     return {k: str(attrs[k]) for k in _CONTEXT_ATTRS if k in attrs}
 
 
+#: ``[conditions]`` keys of ``lot.toml`` and their allowed ranges (the spec's keys).
+_CONDITION_KEYS = {"conditioning_temperature_C": (-100.0, 300.0),
+                   "conditioning_humidity_percent": (0.0, 100.0),
+                   "conditioning_time_h": (0.0, 1e5), "density_kg_m3": (0.0, 1e5)}
+
+
+def _check_conditions(path: Path, cond: Any) -> None:
+    if not isinstance(cond, dict):
+        raise LabqcError(f"{path}: [conditions] must be a table")
+    allowed = sorted({"standard", *_CONDITION_KEYS})
+    for k, v in cond.items():
+        if k == "standard":
+            if not isinstance(v, str) or not v.strip():
+                raise LabqcError(f"{path}: conditions.standard = {v!r} must be a non-empty "
+                                 "string")
+            continue
+        if k not in _CONDITION_KEYS:
+            raise LabqcError(f"{path}: unknown key conditions.{k}; allowed: "
+                             + ", ".join(allowed))
+        lo, hi = _CONDITION_KEYS[k]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
+            raise LabqcError(f"{path}: conditions.{k} = {v!r} must be a number in "
+                             f"[{lo:g}, {hi:g}]")
+
+
 def _read_manifest(path: Path) -> dict[str, Any]:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise LabqcError(f"{path}: not valid TOML ({exc})") from None
-    extra = sorted(set(data) - {"lot", "auxiliary"})
+    extra = sorted(set(data) - {"lot", "auxiliary", "conditions"})
     if extra:
-        raise LabqcError(f"{path}: unknown table [{extra[0]}]; allowed: [lot], [auxiliary]")
+        raise LabqcError(f"{path}: unknown table [{extra[0]}]; allowed: [lot], [auxiliary], "
+                         "[conditions]")
+    _check_conditions(path, data.get("conditions", {}))
     lot = data.get("lot", {})
     if not isinstance(lot, dict):
         raise LabqcError(f"{path}: [lot] must be a table")

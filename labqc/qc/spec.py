@@ -189,6 +189,14 @@ class TestConditions:
         Largest relative difference between the rig's R, M and the spec's.
     profile : {"sphere", "paraboloid"} or None
         Impactor profile identification assumes; None: the rig file's.
+    standard : str or None
+        The test standard or method the lot is tested to (text; None: not stated).
+    conditioning_temperature, conditioning_humidity, conditioning_time : float or None
+        Specimen conditioning before the test: temperature [K], relative humidity [1],
+        duration [s] (None: not stated). TOML keys ``conditioning_temperature_C``,
+        ``conditioning_humidity_percent``, ``conditioning_time_h``.
+    density : float or None
+        Nominal foam density [kg/m^3] (``density_kg_m3``; None: not stated).
     """
 
     __test__ = False  # not a pytest class despite its name
@@ -203,12 +211,20 @@ class TestConditions:
     base: str = "bonded"
     rig_tolerance: float = 0.01
     profile: str | None = None
+    standard: str | None = None
+    conditioning_temperature: float | None = None
+    conditioning_humidity: float | None = None
+    conditioning_time: float | None = None
+    density: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"R_m": self.R, "M_kg": self.M, "V_min_m_s": self.V_min, "V_max_m_s": self.V_max,
                 "thickness_m": self.thickness, "radius_m": self.radius, "nu": self.nu,
                 "base": self.base, "rig_tolerance": self.rig_tolerance,
-                "profile": self.profile}
+                "profile": self.profile, "standard": self.standard,
+                "conditioning_temperature_K": self.conditioning_temperature,
+                "conditioning_humidity": self.conditioning_humidity,
+                "conditioning_time_s": self.conditioning_time, "density_kg_m3": self.density}
 
 
 @dataclass(frozen=True)
@@ -361,6 +377,11 @@ def _band(name: str, value: Any, file: str, section: str, unit: str, kind: str,
     return Band(quantity=name, min=lo, max=hi, applies_to=target, unit=unit, kind=kind)
 
 
+def _opt(v: float | None, offset: float, factor: float) -> float | None:
+    """An optional TOML value in SI: ``offset + factor * v`` (None stays None)."""
+    return None if v is None else offset + factor * v
+
+
 def _slug(name: str) -> str:
     s = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-.")
     return s[:64] or "product"
@@ -400,7 +421,8 @@ def parse_spec(text: str, source: str = "<spec text>", sha256: str | None = None
 
     c = _Table(data["conditions"], file, "conditions",
                {"R_m", "M_kg", "V_min_m_s", "V_max_m_s", "thickness_m", "radius_m", "nu", "base",
-                "rig_tolerance", "profile"})
+                "rig_tolerance", "profile", "standard", "conditioning_temperature_C",
+                "conditioning_humidity_percent", "conditioning_time_h", "density_kg_m3"})
     v_min = c.number("V_min_m_s", 0.0, 10.0, lo_open=True)
     v_max = c.number("V_max_m_s", 0.0, 10.0, lo_open=True)
     if not v_min < v_max:
@@ -416,7 +438,15 @@ def parse_spec(text: str, source: str = "<spec text>", sha256: str | None = None
         nu=c.number("nu", 0.0, 0.5, hi_open=True, default=0.0),
         base=c.string("base", choices=("bonded", "frictionless"), default="bonded"),
         rig_tolerance=c.number("rig_tolerance", 0.0, 0.5, default=0.01),
-        profile=c.string("profile", choices=PROFILES) if c.has("profile") else None)
+        profile=c.string("profile", choices=PROFILES) if c.has("profile") else None,
+        standard=c.string("standard") if c.has("standard") else None,
+        conditioning_temperature=_opt(c.number("conditioning_temperature_C", -100.0, 300.0,
+                                               required=False), 273.15, 1.0),
+        conditioning_humidity=_opt(c.number("conditioning_humidity_percent", 0.0, 100.0,
+                                            required=False), 0.0, 0.01),
+        conditioning_time=_opt(c.number("conditioning_time_h", 0.0, 1e5, required=False),
+                               0.0, 3600.0),
+        density=c.number("density_kg_m3", 0.0, 1e5, lo_open=True, required=False))
 
     s = _Table(data["sampling"], file, "sampling",
                {"specimens", "impacts_per_specimen", "min_impacts_per_specimen"})
