@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 
 from drivers.errors import DeviceCommandError, DeviceDisconnected, DriverError, ProtocolError
+from drivers.frameworks.adapters import as_port
 
 __all__ = ["Launcher", "LauncherStatus", "ERROR_TEXT"]
 
@@ -45,14 +46,15 @@ class Launcher:
 
     Parameters
     ----------
-    port : serial.Serial-like
-        Open port with a short read timeout.
+    port : serial.Serial-like or PyMeasure adapter
+        Open port with a short read timeout (``read``, ``write``, ``in_waiting``), or a
+        PyMeasure adapter, used through :class:`drivers.frameworks.adapters.AdapterPort`.
     reply_timeout : float
         Seconds to wait for a reply line.
     """
 
     def __init__(self, port, *, reply_timeout: float = 2.0):
-        self.port = port
+        self.port = as_port(port)
         self.reply_timeout = float(reply_timeout)
         self.events: list[str] = []
         self._buf = bytearray()
@@ -93,6 +95,8 @@ class Launcher:
                 return None
             try:
                 self._buf += self.port.read(max(1, self.port.in_waiting))
+            except AssertionError:  # a protocol test's verdict, not a port fault
+                raise
             except Exception as exc:
                 raise DeviceDisconnected(f"launcher port stopped working: {exc}") from None
 
@@ -100,6 +104,8 @@ class Launcher:
         """Send a command; return the payload after ``OK`` (raises on ``ERR``)."""
         try:
             self.port.write(line.encode("ascii") + b"\n")
+        except AssertionError:  # a protocol test's verdict, not a port fault
+            raise
         except Exception as exc:
             raise DeviceDisconnected(f"launcher port stopped working: {exc}") from None
         deadline = time.monotonic() + (self.reply_timeout if timeout is None else timeout)

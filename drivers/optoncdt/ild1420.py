@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from drivers.errors import DeviceCommandError, DeviceDisconnected, DriverError, ProtocolError
+from drivers.frameworks.adapters import as_port
 from drivers.optoncdt import codec
 from drivers.optoncdt.codec import ERROR_CODES, StreamDecoder, counts_to_m
 from drivers.sensor import Samples, SensorInfo
@@ -149,8 +150,10 @@ class ILD1420:
 
     Parameters
     ----------
-    port : serial.Serial-like
-        An open port (anything with ``read``, ``write``, ``in_waiting``, ``close``).
+    port : serial.Serial-like or PyMeasure adapter
+        An open port (anything with ``read``, ``write``, ``in_waiting``, ``close``), or a
+        PyMeasure adapter (``SerialAdapter``, ``ProtocolAdapter``), used through
+        :class:`drivers.frameworks.adapters.AdapterPort`.
     reply_timeout : float
         Seconds to wait for the ``->`` prompt after a command.
     measuring_range : float, optional
@@ -210,7 +213,7 @@ class ILD1420:
     )
 
     def __init__(self, port, *, reply_timeout: float = 2.0, measuring_range: float | None = None):
-        self.port = port
+        self.port = as_port(port)
         self.reply_timeout = float(reply_timeout)
         self.read_chunk = 4096  # bytes asked for while streaming with nothing waiting
         self.measuring_range = measuring_range
@@ -270,6 +273,8 @@ class ILD1420:
                     data += self.port.read(min(n, 1 << 22))
             else:
                 data = self.port.read(self.read_chunk)
+        except AssertionError:  # a protocol test's verdict, not a port fault
+            raise
         except Exception as exc:  # serial.SerialException, OSError, ...
             raise DeviceDisconnected(f"laser sensor port stopped working: {exc}") from None
         self.bytes_read += len(data)
@@ -293,6 +298,8 @@ class ILD1420:
     def _write(self, line: str) -> None:
         try:
             self.port.write(line.encode("ascii") + b"\r\n")
+        except AssertionError:  # a protocol test's verdict, not a port fault
+            raise
         except Exception as exc:
             raise DeviceDisconnected(f"laser sensor port stopped working: {exc}") from None
 
