@@ -1,0 +1,151 @@
+"""The archival PDF: TrueType fonts embedded (no Type 3), XMP metadata equal to the document
+information, an sRGB output intent and file ID (PDF/A-2b identification), an outline per
+section and specimen; pages drawn in parallel processes give the same document as one
+process; progress is reported per page; a failing worker is an error, not a hang."""
+
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from labqc.errors import LabqcError
+from labqc.qc import parse_spec, run_qc
+from labqc.qc.synthetic import simulate_features, write_synthetic_lot
+from labqc.report import pdf as report_pdf
+from labqc.report import write_report
+
+pypdf = pytest.importorskip("pypdf")
+
+NOMINAL = {"E_inf": 165e3, "gamma": 0.97, "tau": 0.76}
+
+
+@pytest.fixture(scope="module")
+def lot_result(tmp_path_factory):
+    """Two specimens x 2 impacts, measured quantities only (fast), no PDF yet."""
+    from tests.test_qc_lot import spec_text
+
+    root = tmp_path_factory.mktemp("rpdf")
+    write_synthetic_lot(root / "lot", {"S1": NOMINAL, "S2": {**NOMINAL, "tau": 0.8}},
+                        velocities=(0.285, 0.29), lot_id="P-1")
+    nom = simulate_features("SRKV", NOMINAL, 0.285)
+    spec = parse_spec(spec_text(nom, specimens=2, impacts=2), source="syn.toml")
+    return run_qc(root / "lot", spec, out=root / "out" / "P-1.pdf", workers=1, pdf=False,
+                  register=None)
+
+
+def _fonts(reader):
+    out = {}
+    for page in reader.pages:
+        for f in (page.get("/Resources", {}).get("/Font", {}) or {}).values():
+            f = f.get_object()
+            out[str(f.get("/BaseFont"))] = f
+    return out
+
+
+def _texts(reader):
+    return [re.sub(r"\s+", " ", p.extract_text()) for p in reader.pages]
+
+
+def test_archival_pdf(lot_result, tmp_path):
+    path = write_report(lot_result, tmp_path / "r.pdf", workers=1)
+    r = pypdf.PdfReader(str(path))
+    fonts = _fonts(r)
+    assert fonts, "no font found"
+    for name, f in fonts.items():
+        assert f["/Subtype"] != "/Type3", f"{name} is a Type 3 font"
+        assert f["/Subtype"] == "/Type0", f"{name}: {f['/Subtype']} (expected CID TrueType)"
+        desc = f["/DescendantFonts"][0].get_object()
+        assert desc["/Subtype"] == "/CIDFontType2" and "/FontFile2" in desc["/FontDescriptor"], (
+            f"{name}: TrueType program not embedded")
+    if shutil.which("pdffonts"):
+        out = subprocess.run(["pdffonts", str(path)], capture_output=True, text=True,
+                             check=True, timeout=60).stdout
+        assert "Type 3" not in out and "CID TrueType" in out, out
+    root = r.trailer["/Root"]
+    xmp = root["/Metadata"].get_object()
+    assert xmp["/Subtype"] == "/XML"
+    packet = xmp.get_data().decode("utf-8")
+    info = r.metadata
+    assert info["/Title"] == "QC report Synthetic SRKV foam lot P-1: PASS"
+    for key, tag in (("/Title", "dc:title"), ("/Producer", "pdf:Producer"),
+                     ("/Creator", "xmp:CreatorTool")):
+        assert re.search(f"<{tag}>.*{re.escape(info[key])}.*</{tag}>", packet, re.S), (
+            f"XMP {tag} differs from the document information {key} = {info[key]!r}")
+    assert "<pdfaid:part>2</pdfaid:part>" in packet
+    assert "<pdfaid:conformance>B</pdfaid:conformance>" in packet
+    intent = root["/OutputIntents"][0].get_object()
+    assert intent["/S"] == "/GTS_PDFA1"
+    icc = intent["/DestOutputProfile"].get_object()
+    assert icc["/N"] == 3 and icc.get_data()[36:40] == b"acsp", "not an ICC profile"
+    ids = r.trailer["/ID"]
+    assert len(ids) == 2 and len(ids[0]) == 16
+    # outline: every section and every specimen, pointing at its page
+    titles = {}
+
+    def walk(items, parent=None):
+        for it in items:
+            if isinstance(it, list):
+                walk(it, last)
+            else:
+                last = it.title
+                titles[(parent, it.title)] = r.get_destination_page_number(it)
+
+    walk(r.outline)
+    texts = _texts(r)
+    for (parent, title), page in titles.items():
+        want = f"Specimen {title}" if parent == "Specimens" else title
+        if title != "Specimens":
+            assert want in texts[page], f"bookmark {title!r} -> page {page + 1}"
+    assert ("Specimens", "S1: PASS") in titles and ("Specimens", "S2: PASS") in titles
+    for sec in ("Lot QC report", "Lot summary", "Provenance"):
+        assert (None, sec) in titles, f"no bookmark {sec!r}: {titles}"
+
+
+def test_parallel_pages_equal_serial(lot_result, tmp_path, monkeypatch):
+    if not report_pdf._can_fork():
+        pytest.skip("no fork start method, or this process runs threads")
+    seen = []
+    serial = write_report(lot_result, tmp_path / "s.pdf", workers=1)
+    monkeypatch.setattr(report_pdf, "MIN_PAGES_PER_WORKER", 1)
+    calls = []
+    monkeypatch.setattr(report_pdf, "_chunks",
+                        lambda costs, n: calls.append(n) or [range(0, 2), range(2, len(costs))])
+    par = write_report(lot_result, tmp_path / "p.pdf", workers=2,
+                       progress=lambda i, n, t: seen.append((i, n, t)))
+    assert calls == [2], "the pages were not split between 2 processes"
+    rs, rp = pypdf.PdfReader(str(serial)), pypdf.PdfReader(str(par))
+    assert _texts(rs) == _texts(rp)
+    n = len(rp.pages)
+    assert [i for i, _, _ in seen] == list(range(1, n + 1)) and {m for _, m, _ in seen} == {n}
+    assert seen[0][2] in ("Lot QC report", "Rig, calibration and test conditions")
+    assert [o.title for o in rp.outline if not isinstance(o, list)] == [
+        o.title for o in rs.outline if not isinstance(o, list)]
+
+
+def test_failing_worker_is_an_error(lot_result, tmp_path, monkeypatch):
+    if not report_pdf._can_fork():
+        pytest.skip("no fork start method, or this process runs threads")
+    monkeypatch.setattr(report_pdf, "MIN_PAGES_PER_WORKER", 1)
+
+    def boom(figs, pages, path, done):
+        raise RuntimeError("no ink")
+
+    monkeypatch.setattr(report_pdf, "_draw_pages", boom)
+    target = tmp_path / "f.pdf"
+    with pytest.raises(LabqcError, match="failed in a worker process: RuntimeError: no ink"):
+        write_report(lot_result, target, workers=2)
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+    with pytest.raises(LabqcError, match="report workers = 0"):
+        write_report(lot_result, target, workers=0)
+
+
+def test_chunks_are_contiguous_and_balanced():
+    costs = [1.0, 1.0, 5.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    for n in (1, 2, 3, 8, 20):
+        ch = report_pdf._chunks(costs, n)
+        assert [k for r in ch for k in r] == list(range(len(costs)))
+        assert 1 <= len(ch) <= min(n, len(costs))
+        assert len(ch) == n if n <= 2 else True
+    a, b = report_pdf._chunks(costs, 2)
+    assert abs(sum(costs[k] for k in a) - sum(costs[k] for k in b)) <= 5.0
