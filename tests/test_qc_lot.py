@@ -224,8 +224,13 @@ def test_register_history_and_control_charts(tmp_path, tiny_lot, nominal):
     assert np.allclose(ch.points, [np.mean(means[lid]) for lid in ("L1", "L2", "L3")],
                        rtol=0, atol=1e-15)
     band = c["band"]
-    want = capability(ch.center, ch.sigma, band.min, band.max)
-    assert c["capability"]["cpk"] == pytest.approx(want["cpk"], rel=1e-12)
+    assert c["status"] == "provisional" and "provisional limits from 3 lots" in c["message"]
+    # 3 lots x 2 specimens = 6 values: below the minimum-data rule, no Cpk, and it says why
+    assert c["capability"]["cpk"] is None
+    assert "insufficient data: 6 observation(s)" in c["capability"]["reason"]
+    want = capability(ch.center, ch.sigma, band.min, band.max, n_obs=6, min_obs=2)
+    assert want["cpk"] == pytest.approx(min(band.max - ch.center, ch.center - band.min)
+                                        / (3 * ch.sigma), rel=1e-12)
     # within-lot sigma = R-bar/d2(2), R the range of each lot's two specimen means
     r = np.mean([abs(m[0] - m[1]) for m in means.values()])
     assert ch.sigma == pytest.approx(r / 1.1283791670955126, rel=1e-9)

@@ -6,6 +6,8 @@ import json
 from typing import Annotated
 
 import typer
+import typer.core
+import typer.main
 
 from labqc._json import to_jsonable
 from labqc.cli.common import check_out_file, clean_errors
@@ -51,7 +53,10 @@ def qc_cmd(
     """Batch QC of a lot: analyse every trace, identify as the spec asks, verdict, report.
 
     Exit status 0 (the lot was evaluated), 1 bad input; with --strict 3 for a FAIL and 4
-    for an INCOMPLETE verdict."""
+    for an INCOMPLETE verdict.
+
+    labqc qc baseline REGISTER [--lots A..B | --first N] freezes the control charts' Phase I
+    baseline from chosen lots of a register (see labqc qc baseline --help)."""
     from labqc.qc import run_qc
     from labqc.qc.console import progress_printer, qc_text
 
@@ -101,7 +106,61 @@ def demo_cmd(
     typer.echo(demo_text(res))
 
 
+@clean_errors
+def baseline_cmd(
+    register: Annotated[str, typer.Argument(
+        help="the lot register (JSON lines), e.g. "
+                                 "reports/register-SR110D.jsonl")],
+    lots: Annotated[str | None, typer.Option(
+        "--lots", help="lots A..B (inclusive, in register order), e.g. --lots 2026-101..2026-120")
+    ] = None,
+    first: Annotated[int | None, typer.Option(
+        "--first", help="the first N lots of the register")] = None,
+    product: Annotated[str | None, typer.Option(
+        "--product", help="product code (needed when the register holds several products)")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the baseline as JSON")] = False,
+) -> None:
+    """Freeze the Phase I baseline of the control charts from chosen lots of a register.
+
+    Every later (and earlier) lot of the product is then judged against the baseline's centre
+    line and within-lot sigma, not against limits that move with each lot. Default: all the
+    product's lots. The baseline is stored in the register (it replaces an earlier one);
+    without this command labqc freezes the first 20 lots by itself."""
+    from labqc.qc.register import baseline_words, freeze_baseline
+    from labqc.qc.result import display
+    from labqc.qc.spec import MEASURED_QUANTITIES
+
+    base = freeze_baseline(register, product=product, lots=lots, first=first)
+    if as_json:
+        typer.echo(json.dumps(to_jsonable(base)))
+        return
+    lines = [f"product    {base['product']}: {baseline_words(base)}",
+             f"register   {register}"]
+    for q, b in base["quantities"].items():
+        unit = MEASURED_QUANTITIES.get(q, ("",))[0]
+        lines.append(f"  {q:<16} {b['kind']:<6} centre {display(b['center'], unit)}, sigma "
+                     f"{display(b['sigma'], unit)} ({b['n_obs']} values, {b['n_lots']} lots)")
+    typer.echo("\n".join(lines))
+
+
+class _QcCommand(typer.core.TyperCommand):
+    """``labqc qc LOT_DIR ...`` that also dispatches ``labqc qc baseline REGISTER ...``."""
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        if args and args[0] == "baseline":
+            sub = typer.main.get_command(_baseline_app)
+            return sub.make_context(f"{info_name} baseline", list(args[1:]), parent=parent,
+                                    **extra)
+        return super().make_context(info_name, args, parent=parent, **extra)
+
+
+_baseline_app = typer.Typer(add_completion=False, pretty_exceptions_enable=False,
+                            rich_markup_mode=None)
+_baseline_app.command("baseline")(baseline_cmd)
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``qc`` and ``demo`` to the command line."""
-    app.command("qc")(qc_cmd)
+    """Add ``qc`` (with ``qc baseline``) and ``demo`` to the command line."""
+    app.command("qc", cls=_QcCommand)(qc_cmd)
     app.command("demo")(demo_cmd)

@@ -265,8 +265,10 @@ class LotResult:
     setup : dict or None
         The :class:`labqc.identify.RigSetup` used for identification.
     control : dict
-        Quantity -> ``{"chart": ControlChart, "capability": dict, "band": Band}`` from the
-        lot register (empty until :func:`labqc.qc.update_register` ran).
+        Quantity -> ``{"chart": ControlChart, "capability": dict, "band": Band, "n_lots",
+        "status" ("none" / "provisional" / "frozen"), "message", "baseline"}`` from the lot
+        register (:func:`labqc.qc.register.control_from_register`; empty until
+        :func:`labqc.qc.run_qc` ran).
     register : str or None
         The lot register file.
     provenance : dict
@@ -321,7 +323,9 @@ class LotResult:
         control = {}
         for q, c in self.control.items():
             control[q] = {"chart": c["chart"].as_dict(), "capability": c["capability"],
-                          "band": c["band"].as_dict()}
+                          "band": c["band"].as_dict(), "status": c.get("status"),
+                          "message": c.get("message"), "n_lots": c.get("n_lots"),
+                          "baseline": c.get("baseline")}
         return {
             "lot": self.lot_id,
             "product": {"name": self.spec.name, "code": self.spec.code,

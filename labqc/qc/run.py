@@ -13,9 +13,11 @@ from labqc.errors import LabqcError
 from labqc.io.atomic import atomic_write_text
 from labqc.qc.evaluate import evaluate_lot
 from labqc.qc.register import (
+    auto_baseline,
     control_from_register,
     default_register_path,
     merge_entry,
+    read_baselines,
     read_register,
     register_entry,
     register_lock,
@@ -66,7 +68,10 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
 
     Every file is written atomically (temporary file + rename); the register last, under
     its lock (:func:`labqc.qc.register.register_lock`), merged with what other runs wrote
-    meanwhile.
+    meanwhile. The control charts use the product's frozen baseline from the register; when
+    there is none and the register (with this lot) holds
+    :data:`labqc.qc.register.MIN_BASELINE_LOTS` lots, the baseline of the first of them is
+    frozen and stored with this lot's entry.
     """
     if not isinstance(spec, ProductSpec):
         spec = load_spec(spec)
@@ -90,7 +95,10 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
             "(--register-incomplete enters it)",))
         reg_path = None
     entries = merge_entry(read_register(reg_path), entry) if reg_path else [entry]
-    control = control_from_register([e for e in entries if e["product"] == spec.code], spec)
+    mine = [e for e in entries if e["product"] == spec.code]
+    baseline = read_baselines(reg_path).get(spec.code) if reg_path else None
+    new_baseline = auto_baseline(mine) if reg_path and baseline is None else None
+    control = control_from_register(mine, spec, baseline=baseline or new_baseline)
     outputs = {"json": str(pdf_path.with_suffix(".json")), "csv": str(pdf_path.with_suffix(
         ".csv"))}
     if pdf:
@@ -110,5 +118,11 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
     atomic_write_text(outputs["csv"], result.csv_text())
     if reg_path:
         with register_lock(reg_path):  # another run may have added its lot meanwhile
-            write_register(reg_path, merge_entry(read_register(reg_path), entry))
+            lots = merge_entry(read_register(reg_path), entry)
+            baselines = read_baselines(reg_path)
+            if spec.code not in baselines:  # none yet: frozen once there are enough lots
+                late = auto_baseline([e for e in lots if e["product"] == spec.code])
+                if late is not None:
+                    baselines[spec.code] = late
+            write_register(reg_path, lots, baselines)
     return result

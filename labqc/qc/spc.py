@@ -13,14 +13,35 @@ They reproduce the published table (REFERENCES.md, n = 2..6) to its last digit (
 
 Charts (``X̿ ± A2·R̄``, ``D3·R̄ … D4·R̄``; σ̂ = R̄/d2; individuals: σ̂ = MR̄/d2(2),
 ``X̄ ± 3σ̂``, ``MR ≤ D4(2)·MR̄``) and capability (``Cp = (USL − LSL)/(6σ̂)``,
-``Cpk = min(USL − μ, μ − LSL)/(3σ̂)``) follow REFERENCES.md (SPC).
+``Cpk = min(USL − μ, μ − LSL)/(3σ̂)``) follow REFERENCES.md (SPC). A chart may be drawn
+against *frozen* limits (``center``, ``sigma`` of a Phase I baseline) instead of its own.
+
+Run rules (:func:`rule_flags`, Western Electric / Nelson), on z = (X̄_i − X̿)/(σ̂/√n_i):
+
+* ``WE1`` one point beyond 3σ;
+* ``WE2`` 2 of 3 successive points beyond 2σ on the same side;
+* ``WE3`` 4 of 5 successive points beyond 1σ on the same side;
+* ``WE4`` 8 successive points on the same side of the centre line;
+* ``TREND`` 6 successive points steadily increasing or decreasing (Nelson rule 3).
+
+A point is flagged with a rule when it completes the pattern and is itself one of the
+points beyond the rule's zone (WE2, WE3), or ends the run (WE4, TREND).
+
+Confidence intervals of the capability indices (:func:`capability`, confidence 1 − α):
+``Cp·√(χ²_{α/2,ν}/ν) … Cp·√(χ²_{1−α/2,ν}/ν)`` (exact for a σ̂ with ν degrees of freedom)
+and Bissell's approximation ``Cpk ± z_{1−α/2}·√(1/(9N) + Cpk²/(2ν))`` (N observations).
+For σ̂ = mean(R_i/d2) or MR̄/d2(2), ν is the effective number of degrees of freedom that
+gives σ̂ its coefficient of variation (``1/(2ν) = CV²(σ̂)``, Patnaik): from d3/d2 of every
+subgroup, and for moving ranges from the covariance of neighbouring |x_{i+1} − x_i|
+(correlation −1/2 of the differences: closed form, :func:`sigma_dof`). Below
+:data:`MIN_CAPABILITY_OBSERVATIONS` observations no index is given (the reason says so).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -38,7 +59,22 @@ __all__ = [
     "capability",
     "sigma_from_ranges",
     "sigma_from_std",
+    "sigma_dof",
+    "rule_flags",
+    "RULES",
+    "MIN_CAPABILITY_OBSERVATIONS",
 ]
+
+#: Run rules flagged per point (:func:`rule_flags`): id -> what it means.
+RULES = {
+    "WE1": "1 point beyond 3 sigma",
+    "WE2": "2 of 3 points beyond 2 sigma, same side",
+    "WE3": "4 of 5 points beyond 1 sigma, same side",
+    "WE4": "8 points in a row on one side of the centre line",
+    "TREND": "6 points in a row steadily increasing or decreasing",
+}
+#: Fewest observations (specimen values) for which Cp/Cpk are given.
+MIN_CAPABILITY_OBSERVATIONS = 30
 
 
 @dataclass(frozen=True)
@@ -148,9 +184,9 @@ class ControlChart:
     points : ndarray
         Subgroup means X̄_i (individual values for x-mr).
     center : float
-        X̿ (the n-weighted grand mean) or X̄.
+        X̿ (the n-weighted grand mean) or X̄; a frozen baseline's centre if ``frozen``.
     ucl, lcl : ndarray
-        Control limits of each point (constant for equal subgroup sizes).
+        Control limits of each point (constant for equal subgroup sizes); NaN: no limits.
     spread : ndarray
         Ranges R_i (NaN for subgroups of one) or moving ranges MR_i (MR_0 = NaN).
     spread_center : float
@@ -161,6 +197,14 @@ class ControlChart:
         Within-subgroup σ̂ (R̄/d2 or MR̄/d2(2)); NaN if it cannot be estimated.
     out_of_control : tuple of int
         Indices of subgroups beyond a limit of either chart.
+    flags : tuple of tuple of str
+        Per point, the run rules it breaks (:data:`RULES` ids; ``"R"``: the range or moving
+        range beyond its limit); empty tuples where none.
+    frozen : bool
+        The limits come from a frozen baseline (``center`` and ``sigma`` given), not from
+        the chart's own points.
+    dof : float
+        Effective degrees of freedom of σ̂ (:func:`sigma_dof`; NaN if unknown).
     """
 
     kind: str
@@ -177,6 +221,14 @@ class ControlChart:
     spread_lcl: np.ndarray
     sigma: float
     out_of_control: tuple[int, ...]
+    flags: tuple[tuple[str, ...], ...] = ()
+    frozen: bool = False
+    dof: float = math.nan
+
+    @property
+    def has_limits(self) -> bool:
+        """Are there control limits (a finite σ̂)?"""
+        return bool(math.isfinite(self.sigma)) and bool(np.any(np.isfinite(self.ucl)))
 
     def as_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "labels": list(self.labels), "n": self.n.tolist(),
@@ -184,7 +236,16 @@ class ControlChart:
                 "ucl": self.ucl.tolist(), "lcl": self.lcl.tolist(),
                 "spread": self.spread.tolist(), "spread_center": self.spread_center,
                 "spread_ucl": self.spread_ucl.tolist(), "spread_lcl": self.spread_lcl.tolist(),
-                "sigma": self.sigma, "out_of_control": list(self.out_of_control)}
+                "sigma": self.sigma, "out_of_control": list(self.out_of_control),
+                "flags": [list(f) for f in self.flags], "frozen": self.frozen,
+                "dof": self.dof}
+
+    def without_limits(self) -> ControlChart:
+        """The same points with no control limits, no σ̂ and no flags (too little data)."""
+        nan = np.full(self.points.size, math.nan)
+        return replace(self, ucl=nan, lcl=nan, spread_center=math.nan, spread_cl=nan,
+                       spread_ucl=nan, spread_lcl=nan, sigma=math.nan, out_of_control=(),
+                       flags=tuple(() for _ in self.labels), frozen=False, dof=math.nan)
 
 
 def _beyond(x, lo, hi) -> np.ndarray:
@@ -193,33 +254,152 @@ def _beyond(x, lo, hi) -> np.ndarray:
         return np.isfinite(x) & ((x > hi * (1 + 1e-12) + 1e-300) | (x < lo - 1e-12 * abs(lo)))
 
 
-def xbar_r_chart(subgroups, labels=None) -> ControlChart:
+def rule_flags(points, center: float, sigma_points) -> tuple[tuple[str, ...], ...]:
+    """Western Electric rules 1-4 and the trend rule, per point (module docstring).
+
+    Parameters
+    ----------
+    points : array_like
+        Plotted values in time order (NaN: a missing point, which breaks every run).
+    center : float
+        Centre line.
+    sigma_points : array_like or float
+        Standard deviation of each plotted value (σ̂/√n_i for subgroup means).
+
+    Returns
+    -------
+    tuple of tuple of str
+        For every point the ids (:data:`RULES`) of the rules it completes; all empty if
+        ``center`` or ``sigma_points`` is not finite and positive.
+    """
+    x = np.asarray(points, float).ravel()
+    sp = np.broadcast_to(np.asarray(sigma_points, float), x.shape)
+    out: list[list[str]] = [[] for _ in range(x.size)]
+    if not math.isfinite(center) or not np.all(np.isfinite(sp) & (sp > 0)):
+        return tuple(() for _ in out)
+    with np.errstate(invalid="ignore"):
+        z = (x - center) / sp
+    ok = np.isfinite(z)
+    for i in range(x.size):
+        if not ok[i]:
+            continue
+        if abs(z[i]) > 3.0:
+            out[i].append("WE1")
+        for rule, m, k, lim in (("WE2", 3, 2, 2.0), ("WE3", 5, 4, 1.0)):
+            if i + 1 < m:
+                continue
+            w = z[i + 1 - m:i + 1]
+            for side in (1.0, -1.0):
+                beyond = np.isfinite(w) & (side * w > lim)
+                if side * z[i] > lim and int(beyond.sum()) >= k:
+                    out[i].append(rule)
+                    break
+        if i >= 7:
+            w = z[i - 7:i + 1]
+            if np.all(np.isfinite(w)) and (np.all(w > 0) or np.all(w < 0)):
+                out[i].append("WE4")
+        if i >= 5:
+            w = x[i - 5:i + 1]
+            if np.all(np.isfinite(w)):
+                d = np.diff(w)
+                if np.all(d > 0) or np.all(d < 0):
+                    out[i].append("TREND")
+    return tuple(tuple(f) for f in out)
+
+
+def _with_range_flags(flags, bad_spread) -> tuple[tuple[str, ...], ...]:
+    return tuple(tuple(f) + (("R",) if b else ()) for f, b in zip(flags, bad_spread,
+                                                                   strict=True))
+
+
+def sigma_dof(kind: str, n) -> float:
+    """Effective degrees of freedom ν of σ̂ (``1/(2ν) = CV²(σ̂)``).
+
+    Parameters
+    ----------
+    kind : {"xbar-r", "x-mr"}
+    n : array_like of int
+        X̄–R: the sizes of the subgroups that give a range (σ̂ = mean(R_i/d2(n_i)),
+        CV² = Σ(d3_i/d2_i)²/k²); X–mR: the number of individual values m (σ̂ = MR̄/d2(2) of
+        k = m − 1 moving ranges, Var(MR̄) = [k·Var|D| + 2(k − 1)·Cov(|D_i|, |D_i+1|)]/k²
+        with D ~ N(0, 2σ²), corr(D_i, D_i+1) = −1/2).
+
+    Returns
+    -------
+    float
+        ν; NaN where σ̂ cannot be estimated.
+    """
+    if kind == "x-mr":
+        m = int(np.asarray(n).ravel()[0]) if np.ndim(n) else int(n)
+        k = m - 1
+        if k < 1:
+            return math.nan
+        # in units of sigma^2: Var|D| = 2(1 - 2/pi), E|D_i||D_i+1| = (4/pi)(sqrt(1 - r^2)
+        # + r asin r) at r = -1/2, E|D| = 2/sqrt(pi)
+        r = -0.5
+        var_d = 2.0 * (1.0 - 2.0 / math.pi)
+        cov = 4.0 / math.pi * (math.sqrt(1.0 - r * r) + r * math.asin(r)) - 4.0 / math.pi
+        var_mr = (k * var_d + 2.0 * (k - 1) * cov) / k ** 2
+        cv2 = var_mr / (4.0 / math.pi)
+        return 1.0 / (2.0 * cv2)
+    if kind != "xbar-r":
+        raise LabqcError(f"chart kind must be 'xbar-r' or 'x-mr', got {kind!r}")
+    ns = [int(v) for v in np.asarray(n).ravel() if int(v) >= 2]
+    if not ns:
+        return math.nan
+    cv2 = sum((spc_constants(v)["d3"] / spc_constants(v)["d2"]) ** 2 for v in ns) / len(ns) ** 2
+    return 1.0 / (2.0 * cv2)
+
+
+def _clean_groups(subgroups):
+    return [np.asarray([v for v in np.asarray(g, float).ravel() if math.isfinite(v)])
+            for g in subgroups]
+
+
+def xbar_r_chart(subgroups, labels=None, *, center: float | None = None,
+                 sigma: float | None = None) -> ControlChart:
     """X̄–R chart of subgroups (e.g. the specimen values of each lot).
 
     Subgroups of one value get no range and are left out of σ̂; every other subgroup
     contributes R_i/d2(n_i). Limits per point: X̿ ± 3σ̂/√n_i (= X̿ ± A2·R̄ for equal sizes),
     range chart d2(n_i)σ̂ between D3(n_i)·d2σ̂ and D4(n_i)·d2σ̂ (= D3·R̄ … D4·R̄).
 
+    Parameters
+    ----------
+    subgroups : sequence of array_like
+    labels : sequence of str, optional
+    center, sigma : float, optional
+        Frozen centre line and within σ̂ (a Phase I baseline), in the values' unit: the
+        limits come from them instead of the subgroups (both or neither).
+
     Raises
     ------
     LabqcError
-        No subgroup, an empty subgroup, or no subgroup of two or more values.
+        No subgroup, an empty subgroup, or (without a frozen σ̂) no subgroup of two or more
+        values; only one of ``center`` and ``sigma``.
     """
-    groups = [np.asarray([v for v in np.asarray(g, float).ravel() if math.isfinite(v)])
-              for g in subgroups]
+    groups = _clean_groups(subgroups)
     if not groups:
         raise LabqcError("a control chart needs at least one subgroup")
     if any(g.size == 0 for g in groups):
         raise LabqcError("a control chart subgroup has no finite value")
+    if (center is None) != (sigma is None):
+        raise LabqcError("frozen limits need both center and sigma")
+    frozen = sigma is not None
     n = np.array([g.size for g in groups], int)
-    if not np.any(n >= 2):
+    if not frozen and not np.any(n >= 2):
         raise LabqcError("an X̄–R chart needs a subgroup of at least 2 values; use x_mr_chart")
     labels = tuple(str(s) for s in (labels or range(1, len(groups) + 1)))
     means = np.array([g.mean() for g in groups])
     ranges = np.array([np.ptp(g) if g.size >= 2 else math.nan for g in groups])
     ok = n >= 2
-    sigma = sigma_from_ranges(ranges[ok], n[ok])
-    center = float(np.sum(n * means) / np.sum(n))
+    if frozen:
+        sigma, center = float(sigma), float(center)
+        dof = math.nan
+    else:
+        sigma = sigma_from_ranges(ranges[ok], n[ok])
+        center = float(np.sum(n * means) / np.sum(n))
+        dof = sigma_dof("xbar-r", n[ok])
     half = 3.0 * sigma / np.sqrt(n)
     ucl, lcl = center + half, center - half
     d2 = np.array([spc_constants(int(k))["d2"] if k >= 2 else math.nan for k in n])
@@ -227,70 +407,134 @@ def xbar_r_chart(subgroups, labels=None) -> ControlChart:
     d4 = np.array([spc_constants(int(k))["D4"] if k >= 2 else math.nan for k in n])
     r_cl = d2 * sigma
     r_ucl, r_lcl = d4 * r_cl, d3 * r_cl
-    bad = _beyond(means, lcl, ucl) | _beyond(ranges, r_lcl, r_ucl)
-    r_bar = float(np.mean(ranges[ok])) if len(set(n[ok].tolist())) == 1 else float(
-        np.nanmean(r_cl))
+    bad_r = _beyond(ranges, r_lcl, r_ucl)
+    bad = _beyond(means, lcl, ucl) | bad_r
+    if np.any(ok) and len(set(n[ok].tolist())) == 1:
+        r_bar = float(d2[ok][0] * sigma) if frozen else float(np.mean(ranges[ok]))
+    else:
+        r_bar = float(np.nanmean(r_cl)) if np.any(ok) else math.nan
+    flags = _with_range_flags(rule_flags(means, center, sigma / np.sqrt(n)), bad_r)
     return ControlChart(kind="xbar-r", labels=labels, n=n, points=means, center=center,
                         ucl=ucl, lcl=lcl, spread=ranges, spread_center=r_bar, spread_cl=r_cl,
                         spread_ucl=r_ucl, spread_lcl=r_lcl, sigma=sigma,
-                        out_of_control=tuple(int(i) for i in np.flatnonzero(bad)))
+                        out_of_control=tuple(int(i) for i in np.flatnonzero(bad)),
+                        flags=flags, frozen=frozen, dof=dof)
 
 
-def x_mr_chart(values, labels=None) -> ControlChart:
+def x_mr_chart(values, labels=None, *, center: float | None = None,
+               sigma: float | None = None) -> ControlChart:
     """Individuals and moving-range chart: σ̂ = MR̄/d2(2), limits X̄ ± 3σ̂, MR ≤ D4(2)·MR̄.
 
-    With a single value the chart has a centre line only (σ̂ = NaN, no limits).
+    With a single value the chart has a centre line only (σ̂ = NaN, no limits). With a
+    frozen ``center`` and ``sigma`` (a baseline) the limits are X̄₀ ± 3σ₀ and
+    MR ≤ D4(2)·d2(2)·σ₀.
 
     Raises
     ------
     LabqcError
-        No finite value.
+        No finite value; only one of ``center`` and ``sigma``.
     """
     x = np.asarray(values, float).ravel()
     if x.size == 0 or not np.all(np.isfinite(x)):
         raise LabqcError("an X–mR chart needs one or more finite values")
+    if (center is None) != (sigma is None):
+        raise LabqcError("frozen limits need both center and sigma")
+    frozen = sigma is not None
     labels = tuple(str(s) for s in (labels or range(1, x.size + 1)))
     mr = np.concatenate(([math.nan], np.abs(np.diff(x))))
     c = spc_constants(2)
-    center = float(np.mean(x))
-    if x.size >= 2:
-        mr_bar = float(np.mean(mr[1:]))
-        sigma = mr_bar / c["d2"]
+    if frozen:
+        center, sigma = float(center), float(sigma)
+        mr_bar = c["d2"] * sigma
+        dof = math.nan
     else:
-        mr_bar = sigma = math.nan
+        center = float(np.mean(x))
+        if x.size >= 2:
+            mr_bar = float(np.mean(mr[1:]))
+            sigma = mr_bar / c["d2"]
+        else:
+            mr_bar = sigma = math.nan
+        dof = sigma_dof("x-mr", x.size)
     ones = np.ones(x.size)
     ucl, lcl = (center + 3 * sigma) * ones, (center - 3 * sigma) * ones
     mr_ucl, mr_lcl = c["D4"] * mr_bar * ones, c["D3"] * mr_bar * ones
-    bad = (_beyond(x, lcl, ucl) | _beyond(mr, mr_lcl, mr_ucl)) if x.size >= 2 else np.zeros(
-        x.size, bool)
+    if math.isfinite(sigma):
+        bad_r = _beyond(mr, mr_lcl, mr_ucl)
+        bad = _beyond(x, lcl, ucl) | bad_r
+    else:
+        bad_r = bad = np.zeros(x.size, bool)
+    flags = _with_range_flags(rule_flags(x, center, sigma), bad_r)
     return ControlChart(kind="x-mr", labels=labels, n=np.ones(x.size, int), points=x,
                         center=center, ucl=ucl, lcl=lcl, spread=mr, spread_center=mr_bar,
                         spread_cl=mr_bar * ones, spread_ucl=mr_ucl, spread_lcl=mr_lcl,
-                        sigma=sigma, out_of_control=tuple(int(i) for i in np.flatnonzero(bad)))
+                        sigma=sigma, out_of_control=tuple(int(i) for i in np.flatnonzero(bad)),
+                        flags=flags, frozen=frozen, dof=dof)
 
 
-def control_chart(subgroups, labels=None) -> ControlChart:
-    """X̄–R if any subgroup has two or more values, else X–mR of the single values."""
-    groups = [np.asarray(g, float).ravel() for g in subgroups]
-    groups = [g[np.isfinite(g)] for g in groups]
-    if any(g.size >= 2 for g in groups):
-        return xbar_r_chart(groups, labels)
-    return x_mr_chart([float(g[0]) if g.size else math.nan for g in groups], labels)
+def control_chart(subgroups, labels=None, *, center: float | None = None,
+                  sigma: float | None = None, kind: str | None = None) -> ControlChart:
+    """X̄–R if any subgroup has two or more values (or ``kind="xbar-r"``), else X–mR of the
+    single values; ``center``/``sigma``: frozen limits (see :func:`xbar_r_chart`)."""
+    groups = _clean_groups(subgroups)
+    if kind not in (None, "xbar-r", "x-mr"):
+        raise LabqcError(f"chart kind must be 'xbar-r' or 'x-mr', got {kind!r}")
+    multi = any(g.size >= 2 for g in groups)
+    if kind == "xbar-r" or (kind is None and multi) or (kind == "x-mr" and multi):
+        return xbar_r_chart(groups, labels, center=center, sigma=sigma)
+    return x_mr_chart([float(g[0]) if g.size else math.nan for g in groups], labels,
+                      center=center, sigma=sigma)
 
 
 def capability(mean: float, sigma: float, lsl: float | None = None,
-               usl: float | None = None) -> dict[str, float | None]:
-    """Process capability from the process mean and the within σ̂.
+               usl: float | None = None, *, n_obs: int | None = None,
+               dof: float | None = None, confidence: float = 0.95,
+               min_obs: int = MIN_CAPABILITY_OBSERVATIONS) -> dict[str, Any]:
+    """Process capability from the process mean and the within σ̂, with confidence intervals.
+
+    Parameters
+    ----------
+    mean, sigma : float
+        Process mean μ̂ and within σ̂ (same unit as the limits).
+    lsl, usl : float, optional
+        Specification limits.
+    n_obs : int, optional
+        Observations behind μ̂ and σ̂ (N). Given: below ``min_obs`` no index is computed and
+        ``reason`` says so; with ``dof`` the intervals are computed (module docstring).
+    dof : float, optional
+        Effective degrees of freedom ν of σ̂ (:func:`sigma_dof`).
+    confidence : float
+        Two-sided confidence level of the intervals (0 < confidence < 1).
+    min_obs : int
+        The minimum-data rule: fewest observations for an index.
 
     Returns
     -------
     dict
         ``cp`` = (USL − LSL)/(6σ̂) (both limits only), ``cpu`` = (USL − μ)/(3σ̂),
         ``cpl`` = (μ − LSL)/(3σ̂), ``cpk`` = min of the available one-sided indices;
-        ``None`` where a limit is missing or σ̂ is not a positive finite number.
+        ``cp_ci``, ``cpk_ci`` = (low, high) or None; ``n_obs``, ``dof``, ``confidence``;
+        ``reason``: why an index is missing ("" if none is); ``None`` where a limit is
+        missing, σ̂ is not a positive finite number or the data are too few.
+
+    Raises
+    ------
+    LabqcError
+        ``confidence`` not strictly between 0 and 1.
     """
-    out: dict[str, float | None] = {"cp": None, "cpu": None, "cpl": None, "cpk": None}
+    if not 0.0 < confidence < 1.0:
+        raise LabqcError(f"confidence must be between 0 and 1 (exclusive), got {confidence!r}")
+    out: dict[str, Any] = {"cp": None, "cpu": None, "cpl": None, "cpk": None, "cp_ci": None,
+                           "cpk_ci": None, "n_obs": n_obs, "dof": dof,
+                           "confidence": confidence, "reason": ""}
+    if lsl is None and usl is None:
+        out["reason"] = "the band has no limit"
+        return out
+    if n_obs is not None and n_obs < min_obs:
+        out["reason"] = (f"insufficient data: {n_obs} observation(s); Cp and Cpk need >= "
+                         f"{min_obs}")
+        return out
     if not (sigma is not None and math.isfinite(sigma) and sigma > 0 and math.isfinite(mean)):
+        out["reason"] = "no within-lot sigma"
         return out
     if usl is not None:
         out["cpu"] = (usl - mean) / (3.0 * sigma)
@@ -300,4 +544,14 @@ def capability(mean: float, sigma: float, lsl: float | None = None,
         out["cp"] = (usl - lsl) / (6.0 * sigma)
     sides = [v for v in (out["cpu"], out["cpl"]) if v is not None]
     out["cpk"] = min(sides) if sides else None
+    if n_obs is not None and dof is not None and math.isfinite(dof) and dof > 0:
+        from scipy.stats import chi2, norm
+
+        a = 1.0 - confidence
+        if out["cp"] is not None:
+            out["cp_ci"] = (out["cp"] * math.sqrt(chi2.ppf(a / 2, dof) / dof),
+                            out["cp"] * math.sqrt(chi2.ppf(1 - a / 2, dof) / dof))
+        k = out["cpk"]
+        half = float(norm.ppf(1 - a / 2)) * math.sqrt(1.0 / (9.0 * n_obs) + k * k / (2.0 * dof))
+        out["cpk_ci"] = (k - half, k + half)
     return out
