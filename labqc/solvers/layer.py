@@ -349,7 +349,8 @@ def _raise_for(status, st, impactor, hs, t_limit_msg):
     if status == ST_EDGE:
         raise SimulationError(
             "the contact radius reaches 0.95 R of the hemispherical impactor "
-            f"(R = {impactor.R} m): the penetration is too large for shape='sphere'")
+            f"(R = {impactor.R} m): the penetration is too large for the sphere profile (--profile "
+            "sphere; Python: shape='sphere')")
     if status == ST_LCP:
         raise SimulationError("the contact LCP did not converge (report this case)")
     raise SimulationError(

@@ -259,7 +259,8 @@ def simulate_halfspace(material, impactor: Impactor, tol: float = 1e-3, method: 
             elif status == K.ST_EDGE:
                 raise SimulationError(
                     "the contact radius reaches the edge of the hemispherical impactor "
-                    f"(R = {R} m): the penetration is too large for shape='sphere'")
+                    f"(R = {R} m): the penetration is too large for the sphere profile (--profile "
+                    "sphere; Python: shape='sphere')")
             else:
                 raise SimulationError(
                     f"time step fell below {st[K.S_DTMIN]:.3g} s at t = {st[K.S_T]:.4g} s; "
@@ -403,8 +404,8 @@ def _finish(rec, material, impactor, hs, settings) -> ImpactResult:
                         "outside small-strain linear viscoelasticity")
     if u_max / impactor.R > 0.1 and impactor.shape == "paraboloid":
         validity.append(f"u_max/R = {u_max / impactor.R:.3g} > 0.1: the paraboloid (Hertz) "
-                        "profile departs from the sphere; use the sphere profile (--shape sphere, "
-                        "Impactor(shape='sphere'))")
+                        "profile departs from the sphere; use the sphere profile (--profile sphere; "
+                        "Python: Impactor(shape='sphere'))")
     if fric > 0.1 * M * a_max:
         validity.append(f"rail friction {fric:.3g} N exceeds 10 % of the peak contact force "
                         f"{M * a_max:.3g} N: friction dominates the rebound")
