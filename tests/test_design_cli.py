@@ -26,7 +26,8 @@ def test_help_lists_design():
     assert res.exit_code == 0 and "design" in res.output
     res = runner.invoke(app, ["design", "--help"])
     assert res.exit_code == 0
-    for opt in ("--model", "--shape", "--w-u", "--R", "--M", "--V", "--E", "--json", "--plot"):
+    for opt in ("--model", "--shape-param", "--w-u", "--R", "--M", "--V", "--E", "--json",
+                "--plot"):
         assert opt in res.output, opt
 
 
@@ -50,7 +51,7 @@ def test_json_values_match_the_python_api(mx_json):
 
 
 def test_dimensionless_json_has_no_tau():
-    res = runner.invoke(app, ["design", "--model", "SLS", "--shape", "0.9", "--w-u", "0.3",
+    res = runner.invoke(app, ["design", "--model", "SLS", "--shape-param", "0.9", "--w-u", "0.3",
                               "--source", "simulate", "--json"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
@@ -75,8 +76,8 @@ def test_text_output_and_plot(tmp_path):
     (["--model", "MX", "--w-u", "0.7", "--w-a", "0.5"], "weights must sum to 1"),
     (["--model", "MX", "--w-u", "-0.1"], "weights must lie in [0, 1]"),
     (["--model", "SLS"], "needs its shape parameter alpha"),
-    (["--model", "MX", "--shape", "0.5"], "no shape parameter"),
-    (["--model", "LOG", "--shape", "10", "--R", "0.025"], "missing M, V, E"),
+    (["--model", "MX", "--shape-param", "0.5"], "no shape parameter"),
+    (["--model", "LOG", "--shape-param", "10", "--R", "0.025"], "missing M, V, E"),
     (["--model", "FOO"], "unknown model"),
     (["--model", "MX", "--plot", "out.txt"], "plot file must end in"),
 ])
@@ -93,7 +94,7 @@ def test_model_without_curves_fails_clearly(tmp_path):
     res = runner.invoke(app, ["design", "--model", "MX", "--source", "library",
                               "--library", str(missing)])
     assert res.exit_code == 1 and "library file not found" in res.output
-    res = runner.invoke(app, ["design", "--model", "SRKV", "--shape", "0.9", "--chi", "0.3",
+    res = runner.invoke(app, ["design", "--model", "SRKV", "--shape-param", "0.9", "--chi", "0.3",
                               "--library", str(missing)])
     assert res.exit_code == 1 and "no finite-specimen master curves for SRKV" in res.output
 

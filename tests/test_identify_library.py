@@ -429,13 +429,13 @@ def test_deep_penetration_with_paraboloid_curves_warns(lib):
     assert imp.u_max / SETUP.R > 0.2
     idn = identify_library(imp, "SRKV", SETUP, priors=[Prior("Y_eq", 60e3, 600.0)],
                            library=lib)
-    assert any("--shape sphere" in w and 'profile = "sphere"' in w
+    assert any("--profile sphere" in w and 'profile = "sphere"' in w
                for w in idn.warnings), idn.warnings
     small, _ = exact_impact(SRKV(E_inf=165e3, gamma=0.97, tau=0.76), 0.2)
     assert small.u_max / SETUP.R < 0.2
     idn2 = identify_library(small, "SRKV", SETUP, priors=[Prior("Y_eq", 165e3, 1650.0)],
                             library=lib)
-    assert not any("--shape sphere" in w for w in idn2.warnings)
+    assert not any("--profile sphere" in w for w in idn2.warnings)
 
 
 @pytest.mark.parametrize("case", ["MX", "PL"])

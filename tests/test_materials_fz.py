@@ -419,7 +419,7 @@ def test_fz_library_tables_build_from_the_declaration(tmp_path):
     assert [t.axes[1].name for t in default_grid().tables if t.model == "FZ"] == ["q"]
     out = tmp_path / "fz.h5"
     res = CliRunner().invoke(app, ["library", "build", "--grid", "quick", "--models", "FZ",
-                                   "--out", str(out), "--workers", "1", "--no-progress",
+                                   "--out", str(out), "--workers", "1", "--quiet",
                                    "--json"])
     assert res.exit_code == 0, res.output
     rep = json.loads(res.output)

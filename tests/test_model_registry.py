@@ -463,7 +463,7 @@ def test_cli_builds_the_tables_of_a_registered_model(toys, tmp_path):
     runner = CliRunner()
     out = tmp_path / "q.h5"
     res = runner.invoke(app, ["library", "build", "--grid", "quick", "--models", "TSLSQ",
-                              "--out", str(out), "--workers", "1", "--no-progress", "--json"])
+                              "--out", str(out), "--workers", "1", "--quiet", "--json"])
     assert res.exit_code == 0, res.output
     rep = json.loads(res.output)
     assert rep["n_points"] == 3 * 3 * 5 and rep["n_failed"] == 0

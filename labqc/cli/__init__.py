@@ -22,7 +22,11 @@ from labqc.cli.common import (  # noqa: F401  (labqc.cli.clean_errors etc. stay 
     _progress_printer,
     _refuse_existing,
     _simulation_progress,
+    add_log_options,
     check_numbers,
+    deprecated_option,
+    log,
+    renamed_option,
     check_out_file,
     clean_errors,
     parse_params,
@@ -32,7 +36,7 @@ app = typer.Typer(
     name="labqc",
     help="Viscoelastic characterisation and QC of polymer foams by low-velocity sphere impact.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,  # --install-completion / --show-completion (bash, zsh, fish, ...)
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # help texts carry units like [m]; no markup interpretation
 )
@@ -75,10 +79,13 @@ def simulate(
         float | None, typer.Option(help="constant rail friction force [N] (default: the rig's; "
                                         "0 without --rig)")
     ] = None,
-    shape: Annotated[
-        str | None, typer.Option(help="impactor profile: paraboloid or sphere (default: the "
-                                      "rig's; paraboloid without --rig)")
+    profile: Annotated[
+        str | None, typer.Option("--profile", help="impactor profile: paraboloid or sphere "
+                                                   "(default: the rig's; paraboloid without "
+                                                   "--rig)")
     ] = None,
+    shape: Annotated[str | None, typer.Option(
+        "--shape", hidden=True, help="deprecated name of --profile")] = None,
     thickness: Annotated[
         float | None, typer.Option(help="specimen thickness [m]; inf for a half-space (default)")
     ] = None,
@@ -103,6 +110,8 @@ def simulate(
 
     from labqc.rig import load_rig, reference_rig
 
+    profile = renamed_option(profile, shape, "--profile", "--shape",
+                             " for the impactor profile")
     params = parse_params(param)
     _check_simulation_numbers(model, params, R=R, M=M, V=V, friction=friction,
                               thickness=thickness, radius=radius, tol=tol)
@@ -116,11 +125,15 @@ def simulate(
     imp = Impactor(R=imp.R if R is None else R, M=imp.M if M is None else M,
                    V=imp.V if V is None else V,
                    friction=imp.friction if friction is None else friction,
-                   shape=imp.shape if shape is None else shape)
+                   shape=imp.shape if profile is None else profile)
     spec = r0.specimen.with_changes(thickness=thickness, radius=radius, base=base)
     if nu is not None:
         params["nu"] = nu
     mat = material(model, **params)
+    log.info("rig: %s", rig if rig is not None else
+             "the reference impactor (paraboloid, no friction) on a half-space")
+    log.info("simulating %r: %s R = %g m, M = %g kg, V = %g m/s, friction %g N on a %s, "
+             "tol %g", mat, imp.shape, imp.R, imp.M, imp.V, imp.friction, spec.describe(), tol)
     res = run(mat, imp, spec, tol=tol)
     summary = res.summary()
     if as_json:
@@ -194,6 +207,7 @@ def acquire_cmd(
     settings = AcquisitionSettings(pretrigger_s=pretrigger, max_duration_s=timeout,
                                    post_rebound_s=post)
     _refuse_existing(out, overwrite)
+    log.info("acquiring from %s with the rig file %s into %s", port, rig, out)
     show, done = _progress_printer(quiet or as_json)
     try:
         res = acquire(port, rig, out, launcher=None if launcher == "none" else launcher,
@@ -344,6 +358,8 @@ def analyse_cmd(
             raise ValueError("--readings needs the sensor calibration: give --rig")
         tr = apply_sensor_calibration(tr, cal.sensor)
     params = RigParams.from_calibration(cal, source=rig_source) if cal else RigParams()
+    log.info("trace %s: %d samples; rig %s", path, len(tr.t),
+             rig_source or "none (M and R from the options or the defaults)")
     if fit_onset:
         params = RigParams(M=params.M, R=params.R, friction_force=params.friction_force,
                            surface_position=None, position_range=params.position_range,
@@ -451,7 +467,10 @@ def library_build_cmd(
         "--fresh", help="ignore an existing checkpoint and start over")] = False,
     keep_checkpoint: Annotated[bool, typer.Option(
         "--keep-checkpoint", help="keep the checkpoint after a successful build")] = False,
-    progress: Annotated[bool, typer.Option(help="progress bar on stderr")] = True,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar on stderr")] = False,
+    progress: Annotated[bool | None, typer.Option(
+        "--progress/--no-progress", hidden=True,
+        help="deprecated: --no-progress is --quiet")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Build a master-curve library with the labqc solvers (resumable, parallel)."""
@@ -460,6 +479,9 @@ def library_build_cmd(
     from labqc.library.builder import build_library
     from labqc.library.grid import grid_by_name
 
+    if progress is False:
+        deprecated_option("--no-progress", "--quiet")
+        quiet = True
     if out is None and not overwrite_bundled:
         raise ValueError("give --out FILE for the library to write; the bundled library is "
                          "part of the installed package and is replaced only with "
@@ -471,7 +493,7 @@ def library_build_cmd(
         g = g.select(models=models.split(",") if models else None,
                      kinds=kinds.split(",") if kinds else None)
     rep = build_library(g, out, workers=workers, scheduler=scheduler, checkpoint=checkpoint,
-                        fresh=fresh, progress=progress and not as_json,
+                        fresh=fresh, progress=not (quiet or as_json),
                         keep_checkpoint=keep_checkpoint)
     if as_json:
         typer.echo(json.dumps(to_jsonable(dataclasses.asdict(rep))))
@@ -521,9 +543,11 @@ def library_plot_cmd(
 @clean_errors
 def design_cmd(
     model: Annotated[str, typer.Option("--model", help="{models}")],
-    shape: Annotated[float | None, typer.Option(
-        help="shape parameter: {shapes}")
+    shape_param: Annotated[float | None, typer.Option(
+        "--shape-param", help="the model's shape parameter: {shapes}")
     ] = None,
+    shape: Annotated[float | None, typer.Option(
+        "--shape", hidden=True, help="deprecated name of --shape-param")] = None,
     w_u: Annotated[float, typer.Option(
         "--w-u", help="weight of the penetration objective f_u = 1 - u_el/u_ve, in [0, 1]")
     ] = 0.5,
@@ -571,6 +595,9 @@ def design_cmd(
     """Optimal characteristic time of a protector material (multi-objective, Pareto)."""
     from labqc.design import design_protector
     from labqc.design.plots import check_plot_path
+
+    shape = renamed_option(shape_param, shape, "--shape-param", "--shape",
+                           " in design (--profile is the impactor profile elsewhere)")
 
     if plot:
         check_plot_path(plot)  # fail before the (possibly long) design, not after it
@@ -675,8 +702,10 @@ def identify_cmd(
     nu: Annotated[float | None, typer.Option("--nu", help="Poisson ratio")] = None,
     base: Annotated[str | None, typer.Option(help="specimen base: bonded or frictionless")
                     ] = None,
+    profile: Annotated[str | None, typer.Option(
+        "--profile", help="impactor profile for the simulations: paraboloid or sphere")] = None,
     shape: Annotated[str | None, typer.Option(
-        "--shape", help="impactor profile for the simulations: paraboloid or sphere")] = None,
+        "--shape", hidden=True, help="deprecated name of --profile")] = None,
     friction: Annotated[float | None, typer.Option(
         "--friction", help="nominal rail friction [N] (used when a trace does not measure "
                            "it)")] = None,
@@ -704,13 +733,15 @@ def identify_cmd(
     """Identify a creep law from impact traces (library, optional refinement, verification)."""
     from labqc.identify.workflow import identify_traces, report_lines
 
+    profile = renamed_option(profile, shape, "--profile", "--shape",
+                             " for the impactor profile")
     check_numbers(R=(R, 0.0, 1.0, "m"), M=(M, 0.0, 1000.0, "kg"), Y=(Y, 1.0, 1e12, "Pa"),
                   Y_std=(Y_std, 0.0, 1e12, "Pa"), friction=(friction, 0.0, 1000.0, "N", True))
 
     out = identify_traces(
         traces, model, rig=rig,
         overrides={"R": R, "M": M, "thickness": thickness, "radius": radius, "nu": nu,
-                   "base": base, "shape": shape, "friction_force": friction},
+                   "base": base, "shape": profile, "friction_force": friction},
         aux={"Y": Y, "Y_std": Y_std, "lambda_over_E0": lambda_over_E0,
              "lambda_over_E0_std": lambda_over_E0_std},
         relaxation=None if relaxation is None else (relaxation, relaxation_depth),
@@ -864,6 +895,7 @@ def _register_command_modules() -> None:
 
 
 _register_command_modules()
+add_log_options(app)  # -v/--verbose and -q/--quiet on every command, also the modules' own
 
 
 def main() -> None:  # console-script entry point

@@ -8,13 +8,181 @@ the command line itself. Nothing heavy is imported at module level.
 from __future__ import annotations
 
 import functools
+import inspect
 import json
+import logging
 import math
-from typing import Any
+import sys
+from typing import Annotated, Any
 
 import typer
 
 from labqc._json import to_jsonable
+
+#: The root of labqc's loggers; modules log to ``labqc.<module>`` (``logging.getLogger(__name__)``).
+LOGGER_NAME = "labqc"
+log = logging.getLogger("labqc.cli")
+
+
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to the *current* ``sys.stderr`` (a test runner may swap it)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):  # StreamHandler.__init__ sets it; the current stderr is used
+        pass
+
+
+class _Format(logging.Formatter):
+    """``warning: message``; with ``-vv`` also the logger's name: ``debug [labqc.io]: ...``."""
+
+    def __init__(self, names: bool):
+        super().__init__()
+        self.names = names
+
+    def format(self, record):
+        msg = record.getMessage()
+        if record.exc_info and self.names:
+            msg += "\n" + self.formatException(record.exc_info)
+        where = f" [{record.name}]" if self.names else ""
+        return f"{record.levelname.lower()}{where}: {msg}"
+
+
+def configure_logging(verbose: int = 0, quiet: bool = False) -> int:
+    """Set the ``labqc`` loggers' level and send their messages to stderr; return the level.
+
+    Default WARNING; ``-v`` INFO; ``-vv`` DEBUG (with the logger names); ``-q`` ERROR
+    (``--quiet`` wins over ``--verbose``). Called by every command (:func:`with_log_options`);
+    calling it again replaces the handler, it does not add a second one.
+    """
+    level = (logging.ERROR if quiet else logging.DEBUG if verbose >= 2
+             else logging.INFO if verbose == 1 else logging.WARNING)
+    root = logging.getLogger(LOGGER_NAME)
+    for h in list(root.handlers):
+        if isinstance(h, _StderrHandler):
+            root.removeHandler(h)
+    handler = _StderrHandler()
+    handler.setFormatter(_Format(names=level <= logging.DEBUG))
+    root.addHandler(handler)
+    root.setLevel(level)
+    root.propagate = False  # one line per message, also under an application's root handler
+    return level
+
+
+def is_quiet() -> bool:
+    """True when the command runs with ``-q/--quiet`` (progress displays stay silent)."""
+    return not logging.getLogger(LOGGER_NAME).isEnabledFor(logging.WARNING)
+
+
+_VERBOSE_HELP = "more messages on stderr: -v what is done, -vv debugging detail"
+_QUIET_HELP = "no progress display and no warnings on stderr, only errors"
+
+
+def _with_short(info, long: str, short: str):
+    """A copy of a typer OptionInfo that also answers to ``short`` (e.g. ``-q``)."""
+    import copy
+
+    info = copy.copy(info)
+    decls = tuple(info.param_decls or ())
+    if info.default is not ... and isinstance(info.default, str) and info.default.startswith("-"):
+        decls, info.default = (info.default, *decls), ...  # Option("--quiet") in Annotated
+    if not decls:
+        decls = (long,)
+    if short not in decls and not any(d.startswith(short + "/") for d in decls):
+        decls = (*decls, short)
+    info.param_decls = decls
+    return info
+
+
+def with_log_options(func):
+    """Give a command ``-v/--verbose`` (repeatable) and ``-q/--quiet``, with logging set up.
+
+    The command's own ``quiet`` parameter, if it has one, is shared (it also gets ``-q`` and
+    silences the log); ``verbose``/``quiet`` parameters are added to the signature typer reads
+    otherwise, and taken off again before the command is called. Applied to every registered
+    command by :func:`add_log_options` (command modules need no edit). Idempotent.
+    """
+    if getattr(func, "_labqc_log_options", False):
+        return func
+    sig = inspect.signature(func, eval_str=True)
+    params = list(sig.parameters.values())
+    names = [p.name for p in params]
+    has_quiet = "quiet" in names
+    own_verbose = "verbose" in names
+    if has_quiet:
+        i = names.index("quiet")
+        p = params[i]
+        ann = p.annotation
+        meta = getattr(ann, "__metadata__", ())
+        if meta and isinstance(meta[0], typer.models.OptionInfo):
+            opt = _with_short(meta[0], "--quiet", "-q")
+            if opt.help and "only errors" not in opt.help:
+                opt.help = f"{opt.help}; no warnings on stderr, only errors"
+            params[i] = p.replace(annotation=Annotated[(ann.__origin__, opt, *meta[1:])])
+    else:
+        params.append(inspect.Parameter(
+            "quiet", inspect.Parameter.KEYWORD_ONLY, default=False,
+            annotation=Annotated[bool, typer.Option("--quiet", "-q", help=_QUIET_HELP)]))
+    if not own_verbose:
+        params.append(inspect.Parameter(
+            "verbose", inspect.Parameter.KEYWORD_ONLY, default=0,
+            annotation=Annotated[int, typer.Option("--verbose", "-v", count=True,
+                                                   show_default=False, help=_VERBOSE_HELP)]))
+    # keyword-only parameters after positional-or-keyword ones: a valid signature
+    params.sort(key=lambda p: p.kind == inspect.Parameter.KEYWORD_ONLY)
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        quiet = bool(kwargs.get("quiet") if has_quiet else kwargs.pop("quiet", False))
+        verbose = int(kwargs.get("verbose", 0) if own_verbose else kwargs.pop("verbose", 0)
+                      or 0)
+        configure_logging(verbose, quiet)
+        import time
+
+        t0 = time.perf_counter()
+        try:
+            return func(*args, **kwargs)
+        finally:
+            log.debug(f"{func.__name__} finished after {time.perf_counter() - t0:.3f} s")
+
+    wrapper.__signature__ = sig.replace(parameters=params)
+    wrapper.__annotations__ = {p.name: p.annotation for p in params}
+    wrapper._labqc_log_options = True
+    return wrapper
+
+
+def deprecated_option(old: str, new: str, note: str = "") -> None:
+    """Say once, on the labqc log (stderr), that ``old`` still works but is now ``new``."""
+    logging.getLogger("labqc.cli").warning(
+        f"{old} is deprecated{note}; use {new} (the old name still works for now)")
+
+
+def renamed_option(value, old_value, new: str, old: str, note: str = ""):
+    """The value of an option that has a deprecated old name: ``value`` (given as ``new``),
+    else ``old_value`` (given as ``old``: warns once); both given and different is an error."""
+    if old_value is None:
+        return value
+    deprecated_option(old, new, note)
+    if value is not None and value != old_value:
+        raise ValueError(f"{new} {value} and {old} {old_value} disagree; {old} is the "
+                         f"deprecated name of {new}: give {new} only")
+    return old_value
+
+
+def add_log_options(app: typer.Typer) -> None:
+    """Apply :func:`with_log_options` to every command of ``app`` and of its sub-apps."""
+    for info in app.registered_commands:
+        if info.callback is not None:
+            info.callback = with_log_options(info.callback)
+    for group in app.registered_groups:
+        if group.typer_instance is not None:
+            add_log_options(group.typer_instance)
 
 def clean_errors(func):
     """Turn errors into one line on stderr and exit status 1 (no traceback).

@@ -70,11 +70,11 @@ def check_shape(model: str, shape) -> float | None:
     if p is None:
         if shape is not None:
             raise LabqcError(f"{model} ({info.title}) has no shape parameter; omit "
-                             "--shape/shape")
+                             "--shape-param (Python: shape=)")
         return None
     if shape is None:
         raise LabqcError(f"model {model} needs its shape parameter {p.name} (range "
-                         f"{p.range_text()}); give --shape/shape")
+                         f"{p.range_text()}); give --shape-param (Python: shape=)")
     try:
         s = float(shape)
     except (TypeError, ValueError):

@@ -295,7 +295,8 @@ def condition_warnings(setup: RigSetup, meta: dict | None, what: str = "identifi
         imp = sim.get("impactor") if isinstance(sim.get("impactor"), dict) else {}
         if imp.get("shape") and imp["shape"] != setup.shape:
             out.append(f"the trace was simulated with a {imp['shape']} impactor; {what} "
-                       f"assumes a {setup.shape} (--shape {imp['shape']})")
+                       f"assumes a {setup.shape} (--profile {imp['shape']}; rig file: profile = "
+                       f"\"{imp['shape']}\"; Python: RigSetup(shape='{imp['shape']}'))")
         out.extend(impactor_warnings(meta, M=setup.M, R=setup.R, what=what))
     cal = meta.get("calibration")
     if isinstance(cal, dict) and cal.get("rig_toml") and not isinstance(sim, dict):

@@ -751,7 +751,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
         warnings.append(f"u_max/R = {deep:.2g} > 0.2: the paraboloid (Hertz) master curves "
                         "depart from the hemispherical impactor (tau about 5 % low at "
                         "u_max/R = 0.22, 19 % at 0.3); identify with the sphere profile (rig "
-                        "file: profile = \"sphere\"; command line: --shape sphere), which "
+                        "file: profile = \"sphere\"; command line: --profile sphere), which "
                         "corrects for the exact sphere by simulation")
     if pb.finite and not pb.layered:
         warnings.append(f"the library has no {setup.base} finite-specimen table for "
