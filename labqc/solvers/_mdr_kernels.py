@@ -26,9 +26,12 @@ from labqc.solvers._stepping import (  # noqa: F401  (status codes re-exported)
     ST_CONTINUE,
     ST_SEPARATED,
     ST_STUCK,
+    _advance,
     _after_accept,
     _exp_integrator,
     _friction_sign,
+    _history,
+    _store,
     _trial_action,
 )
 
@@ -239,10 +242,7 @@ def _run(mode, g, z, q, phi, zeta, dhist, J0, Ji, lam, inv_eta, jm, jpar,
         if mode == MODE_PRONY:
             c0 = one_m_nu2 * _exp_integrator(dt, J0, Ji, lam, inv_eta, E, B)
             for j in range(n_touch):
-                acc = zeta[j] + 0.5 * dt * inv_eta * q[j]
-                for k in range(K):
-                    acc += Ji[k] * (q[j] * B[k] - E[k] * phi[j, k])
-                z[j] = g[j] + one_m_nu2 * acc
+                z[j] = g[j] + one_m_nu2 * _history(j, dt, q, zeta, phi, Ji, E, B, inv_eta)
         else:
             tn1 = t + dt
             jd = _jint(jm, jpar, Ji, lam, dt) / dt
@@ -296,14 +296,11 @@ def _run(mode, g, z, q, phi, zeta, dhist, J0, Ji, lam, inv_eta, jm, jpar,
                     if j >= new_touch:
                         break
                 qn = 0.0
-            dq = qn - q[j]
             if mode == MODE_PRONY:
-                zeta[j] += 0.5 * dt * inv_eta * (q[j] + qn)
-                for k in range(K):
-                    phi[j, k] = E[k] * phi[j, k] + dq * B[k]
+                _advance(j, qn, dt, q, zeta, phi, E, B, inv_eta)
             else:
-                dhist[n_rec - 1, j] = dq
-            q[j] = qn
+                dhist[n_rec - 1, j] = qn - q[j]
+                q[j] = qn
         if mode == MODE_CONV:
             for j in range(new_touch, dhist.shape[1]):
                 dhist[n_rec - 1, j] = 0.0
@@ -317,12 +314,7 @@ def _run(mode, g, z, q, phi, zeta, dhist, J0, Ji, lam, inv_eta, jm, jpar,
         v = 0.0 if was_landing else v_new  # a landed step ends on the turning point (O(dt^2))
         udd = udd_new
         crad, _ = _edge(z, dx, n_nodes, d)
-        t_rec[n_rec] = t
-        u_rec[n_rec] = u
-        v_rec[n_rec] = v
-        a_rec[n_rec] = -udd
-        F_rec[n_rec] = F
-        c_rec[n_rec] = crad
+        _store(n_rec, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, t, u, v, -udd, F, crad)
         n_rec += 1
         status, resting, dt = _after_accept(F, F_old, v, fric, F_zero, F_rest_tol, v_rest_tol,
                                             was_landing, sep_search, dt, dt_max, ratio)

@@ -8,7 +8,10 @@ differs. What is common lives here, once:
 - the decision on a trial step: reject for accuracy, land on the turning point, bracket
   the separation, or accept (``_trial_action``),
 - the decision after an accepted step: separated, came to rest, or go on with which step
-  (``_after_accept``).
+  (``_after_accept``),
+- the hereditary term of one node and its update after a step (``_history``, ``_advance``),
+  and the record of an accepted step (``_store``); the smooth mode's kernels
+  (:mod:`labqc.solvers._smooth_kernels`) use them too.
 
 See ``docs/solver.md`` for the rules themselves.
 """
@@ -95,3 +98,34 @@ def _after_accept(F, F_old, v, fric, F_zero, F_rest_tol, v_rest_tol, was_landing
     if not sep_search:
         dt = min(dt * min(2.0, 0.9 * max(ratio, 1e-12) ** (-1.0 / 3.0)), dt_max)
     return ST_CONTINUE, resting, dt
+
+
+@njit(cache=True)
+def _history(j, dt, f, zeta, phi, Ji, E, B, inv_eta):
+    """History part of node j's displacement per unit compliance factor for a trial step:
+    zeta + dt/2·inv_eta·f + Σ J_k (f B_k - E_k phi_k) (the load held at f over the step)."""
+    acc = zeta[j] + 0.5 * dt * inv_eta * f[j]
+    for k in range(Ji.size):
+        acc += Ji[k] * (f[j] * B[k] - E[k] * phi[j, k])
+    return acc
+
+
+@njit(cache=True)
+def _advance(j, fn, dt, f, zeta, phi, E, B, inv_eta):
+    """Accept node j's new load fn: update its fluid term and Dirichlet internal variables."""
+    df = fn - f[j]
+    zeta[j] += 0.5 * dt * inv_eta * (f[j] + fn)
+    for k in range(phi.shape[1]):
+        phi[j, k] = E[k] * phi[j, k] + df * B[k]
+    f[j] = fn
+
+
+@njit(cache=True)
+def _store(n, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, t, u, v, a, F, c):
+    """Write record n of an accepted step."""
+    t_rec[n] = t
+    u_rec[n] = u
+    v_rec[n] = v
+    a_rec[n] = a
+    F_rec[n] = F
+    c_rec[n] = c

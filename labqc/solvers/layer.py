@@ -47,9 +47,12 @@ from labqc.solvers._stepping import (
     ST_CONTINUE,
     ST_SEPARATED,
     ST_STUCK,
+    _advance,
     _after_accept,
     _exp_integrator,
     _friction_sign,
+    _history,
+    _store,
     _trial_action,
 )
 from labqc.solvers.hertz import hertz_scales
@@ -136,10 +139,7 @@ def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, 
         # --- hereditary part for this trial step ---------------------------------------
         c0 = _exp_integrator(dt, J0, Ji, lam, inv_eta, E, B)
         for j in range(n):
-            acc = zeta[j] + 0.5 * dt * inv_eta * f[j]
-            for k in range(K):
-                acc += Ji[k] * (f[j] * B[k] - E[k] * phi[j, k])
-            h[j] = acc
+            h[j] = _history(j, dt, f, zeta, phi, Ji, E, B, inv_eta)
         fs = _friction_sign(fric, resting, v)
         upred = u + dt * v + 0.25 * dt * dt * udd
         kappa = 0.25 * dt * dt / M
@@ -178,11 +178,7 @@ def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, 
         crad = 0.0
         for j in range(m):
             fn = x[j]
-            df = fn - f[j]
-            zeta[j] += 0.5 * dt * inv_eta * (f[j] + fn)
-            for k in range(K):
-                phi[j, k] = E[k] * phi[j, k] + df * B[k]
-            f[j] = fn
+            _advance(j, fn, dt, f, zeta, phi, E, B, inv_eta)
             active[j] = trial[j]
             if fn > 0.0:
                 crad = rnode[j]
@@ -193,12 +189,7 @@ def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, 
         u = d
         v = 0.0 if was_landing else v_new
         udd = udd_new
-        t_rec[n_rec] = t
-        u_rec[n_rec] = u
-        v_rec[n_rec] = v
-        a_rec[n_rec] = -udd
-        F_rec[n_rec] = F
-        c_rec[n_rec] = crad
+        _store(n_rec, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, t, u, v, -udd, F, crad)
         n_rec += 1
         status, resting, dt = _after_accept(F, F_old, v, fric, F_zero, F_rest_tol, v_rest_tol,
                                             was_landing, sep_search, dt, dt_max, ratio)

@@ -339,22 +339,30 @@ def _parabola_peak(t, y, i):
     return float(tp), float(max(yp, y1))
 
 
-def _finish(rec, material, impactor, hs, settings) -> ImpactResult:
+def _finish(rec, material, impactor, hs, settings, separation=None) -> ImpactResult:
+    """Post-process a record whose last entry is the first step after separation.
+
+    ``separation = (t_s, u_s, v_s)`` gives the separation (smooth mode: root of the signed
+    contact depth); otherwise it is extrapolated from the end behaviour F ~ (t_s - t)^1.5.
+    """
     t, u, v, a, F, c = (rec[k] for k in ("t", "u", "v", "a", "F", "c"))
     M, fric, V = impactor.M, impactor.friction, impactor.V
-    # --- separation to sub-step accuracy: near the end F ~ (t_s - t)^1.5 ------------------
-    n = t.size
-    if n >= 3 and F[-2] > 0 and F[-3] > F[-2]:
-        p0, p1 = F[-3] ** (2 / 3), F[-2] ** (2 / 3)
-        ts = t[-2] + (t[-2] - t[-3]) * p1 / (p0 - p1)
-        ts = float(np.clip(ts, t[-2], t[-1]))
-    else:
-        ts = float(t[-1])
-    hs_ = ts - t[-2]
-    Fn, vn, un = F[-2], v[-2], u[-2]
     fs = -fric  # rebounding: friction pushes toward the specimen
-    v_s = vn - (Fn * hs_ / 2.5 + fs * hs_) / M
-    u_s = un + vn * hs_ - Fn * hs_**2 / (3.5 * M) - fs * hs_**2 / (2 * M)
+    n = t.size
+    if separation is not None:
+        ts, u_s, v_s = separation
+    else:
+        # --- separation to sub-step accuracy: near the end F ~ (t_s - t)^1.5 --------------
+        if n >= 3 and F[-2] > 0 and F[-3] > F[-2]:
+            p0, p1 = F[-3] ** (2 / 3), F[-2] ** (2 / 3)
+            ts = t[-2] + (t[-2] - t[-3]) * p1 / (p0 - p1)
+            ts = float(np.clip(ts, t[-2], t[-1]))
+        else:
+            ts = float(t[-1])
+        hs_ = ts - t[-2]
+        Fn, vn, un = F[-2], v[-2], u[-2]
+        v_s = vn - (Fn * hs_ / 2.5 + fs * hs_) / M
+        u_s = un + vn * hs_ - Fn * hs_**2 / (3.5 * M) - fs * hs_**2 / (2 * M)
     t[-1], u[-1], v[-1], a[-1], F[-1], c[-1] = ts, u_s, v_s, fs / M, 0.0, 0.0
     v_final = -v_s
     t_contact = ts
