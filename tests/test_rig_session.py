@@ -1,0 +1,272 @@
+"""labqc rig: a lot on the simulated rig, shot by shot, and the same verdicts as labqc qc.
+
+The oracle of every verdict is ``labqc qc`` run afterwards on the same folder: the rig's
+per-shot and lot verdicts must equal it exactly (same strings), and every trace file must be a
+normal lot file (specimen, lot, operator stored in it).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from labqc.cli import app
+from labqc.errors import LabqcError
+from labqc.io.h5 import read_root_attrs
+from labqc.station import load_plan, parse_plan
+from labqc.station.judge import shot_verdict
+from labqc.station.session import _attempt_port
+from labqc.station.state import STATE_NAME, load_state
+
+ROOT = Path(__file__).resolve().parent.parent
+RIG = ROOT / "calibration" / "rig-reference.toml"
+SPEC = ROOT / "calibration" / "specs" / "sylomer-sr110d.toml"
+PORT = "sim://laser?realtime=0"
+runner = CliRunner()
+
+
+def _spec_2x2(tmp_path: Path) -> Path:
+    """The repository's spec with a 2 x 2 sampling plan (so a 2 x 2 lot can pass)."""
+    text = SPEC.read_text(encoding="utf-8")
+    text = text.replace("specimens = 3\n", "specimens = 2\n").replace(
+        "impacts_per_specimen = 3\n", "impacts_per_specimen = 2\n")
+    assert "specimens = 2\n" in text and "impacts_per_specimen = 2\n" in text
+    p = tmp_path / "spec-2x2.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def _plan(tmp_path: Path, body: str = "", name: str = "plan.toml") -> Path:
+    p = tmp_path / name
+    p.write_text('lot = "L1"\noperator = "A. Tester"\nspecimens = ["S1", "S2"]\n'
+                 "shots_per_specimen = 2\n" + body, encoding="utf-8")
+    return p
+
+
+def _rig(tmp_path, spec, plan, lot="lot", *extra, stdin=None):
+    res = runner.invoke(app, ["rig", "--port", PORT, "--rig", str(RIG), "--spec", str(spec),
+                              "--lot-dir", str(tmp_path / lot), *(["--plan", str(plan)] if plan
+                                                                  else []), "--json", *extra],
+                        input=stdin)
+    assert res.exit_code == 0, res.output + res.stderr
+    lines = [json.loads(line) for line in res.stdout.splitlines() if line.strip()]
+    return lines, res.stderr
+
+
+def _qc(tmp_path, spec, lot="lot"):
+    res = runner.invoke(app, ["qc", str(tmp_path / lot), "--spec", str(spec), "--register",
+                              "none", "--no-pdf", "--workers", "1", "--out",
+                              str(tmp_path / f"{lot}-qc.pdf"), "--json", "--quiet"])
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)
+
+
+def _assert_equal_to_qc(lines, qc):
+    """Every shot's impact status and values, each complete specimen's verdict and the lot
+    verdict equal labqc qc's on the folder."""
+    shots = [r for r in lines if r["type"] == "shot"]
+    lot = [r for r in lines if r["type"] == "lot"]
+    assert len(lot) == 1 and lines[-1] is lot[0]
+    assert lot[0]["verdict"] == qc["verdict"].upper()
+    assert lot[0]["reasons"] == qc["reasons"]
+    impacts = {i["file"]: i for i in qc["impacts"]}
+    for r in shots:
+        if r["file"] is None or Path(r["file"]).name not in impacts:
+            continue  # set aside (excluded/) or no file: not in the lot QC sees
+        i = impacts[Path(r["file"]).name]
+        assert r["impact_status"] == i["status"]
+        # the same analysis: the same numbers to the last bit
+        assert {k: f["value"] for k, f in r["features"].items()} == i["values"]
+    specimens = {s["id"]: s for s in qc["specimens"]}
+    for sid, s in specimens.items():
+        last = [r for r in shots if r["specimen"] == sid and r["file"]
+                and Path(r["file"]).name in impacts][-1]
+        assert last["specimen_complete"]
+        assert last["verdict"] == s["status"].upper(), (sid, last["reasons"], s["reasons"])
+        assert last["reasons"] == s["reasons"]
+        ident = s["identification"]
+        if ident is not None:  # the same identification: the same parameters exactly
+            assert {k: p["value"] for k, p in last["parameters"].items()} == ident["parameters"]
+
+
+def test_plan_2x2_on_sim_equals_qc(tmp_path):
+    """The issue's must-show: 2 specimens x 2 shots, 4 files, 4 shot lines + 1 lot line, the
+    verdicts those of labqc qc afterwards; S2 is a less damped foam (gamma 0.95) and fails."""
+    spec = _spec_2x2(tmp_path)
+    soft = "foam=SRKV&E_inf=165e3&gamma=0.95&tau=0.76"
+    plan = _plan(tmp_path, f'[sim]\n"S2_1" = "{soft}"\n"S2_2" = "{soft}"\n')
+    lines, err = _rig(tmp_path, spec, plan)
+    assert "warming up" in err and "ready in" in err
+    assert [r["type"] for r in lines] == ["shot"] * 4 + ["lot"]
+    files = sorted(p.name for p in (tmp_path / "lot").glob("*.h5"))
+    assert files == ["S1_1.h5", "S1_2.h5", "S2_1.h5", "S2_2.h5"]
+    for name in files:
+        attrs = read_root_attrs(tmp_path / "lot" / name)
+        assert attrs["specimen_id"] == name[:2]
+        assert attrs["lot_id"] == "L1" and attrs["operator"] == "A. Tester"
+        assert attrs["status"] == "complete"
+    shots = lines[:4]
+    for r in shots:
+        for key in ("specimen", "shot", "file", "features", "parameters", "verdict", "reasons",
+                    "latency_s"):
+            assert key in r
+        assert r["features"]["u_max"]["uncertainty"] > 0
+        assert set(r["parameters"]) == {"E_inf", "gamma", "tau"}
+        assert 0 < r["latency_s"] < 30
+    assert [r["verdict"] for r in shots] == ["PASS", "PASS", "PASS", "FAIL"]
+    assert any("restitution" in x for x in shots[3]["reasons"])
+    assert lines[-1]["verdict"] == "FAIL"
+    _assert_equal_to_qc(lines, _qc(tmp_path, spec))
+
+
+def test_repository_spec_gives_incomplete_like_qc(tmp_path):
+    """With the repository's 3 x 3 spec a 2 x 2 lot is INCOMPLETE, at the rig as in qc."""
+    lines, _ = _rig(tmp_path, SPEC, _plan(tmp_path))
+    assert [r["type"] for r in lines] == ["shot"] * 4 + ["lot"]
+    assert [r["verdict"] for r in lines] == ["PASS", "INCOMPLETE", "PASS", "INCOMPLETE",
+                                             "INCOMPLETE"]
+    assert "specimen S1: 2 valid impact(s); the spec requires 3" in lines[1]["reasons"]
+    _assert_equal_to_qc(lines, _qc(tmp_path, SPEC))
+
+
+def test_fault_rehearsal_keeps_running(tmp_path):
+    """Disconnect mid-shot, open interlock, a dropout burst: each shot is marked, says why,
+    and the session goes on; the disconnected file is kept (excluded/), not deleted."""
+    spec = _spec_2x2(tmp_path)
+    plan = _plan(tmp_path, 'max_repeats = 1\n[sim]\n"S1_2" = "disconnect=0.1"\n'
+                 '"S2_1" = "interlock=open"\n"S2_3" = "seed=1&dropout=0.05&dropout_len=10"\n')
+    lines, err = _rig(tmp_path, spec, plan)
+    by = {(r["specimen"], r["attempt"]): r for r in lines if r["type"] == "shot"}
+    # disconnect: partial file kept, marked incomplete, set aside, the shot fired again
+    cut = by[("S1", 2)]
+    assert cut["verdict"] == "REPEAT" and "disconnect" in cut["fault"]
+    assert "marked incomplete" in cut["reasons"][0]
+    kept = tmp_path / "lot" / "excluded" / "S1_2.h5"
+    assert read_root_attrs(kept)["status"] == "incomplete"
+    assert by[("S1", 3)]["verdict"] == "PASS"
+    # interlock: nothing fired, no file, a clear message, then the shot again
+    lock = by[("S2", 1)]
+    assert lock["verdict"] == "REPEAT" and lock["file"] is None
+    assert "INTERLOCK OPEN" in lock["reasons"][0] and "INTERLOCK OPEN" in err
+    # dropout burst: invalid samples in the recording, the shot marked
+    burst = by[("S2", 3)]
+    assert burst["recording"]["n_invalid"] > 0 and burst["recording"]["status"] == "complete"
+    assert burst["verdict"] == "REPEAT" and burst["impact_status"] == "not analysable"
+    assert any("gap too long" in x for x in burst["reasons"])
+    assert (tmp_path / "lot" / "excluded" / "S2_3.h5").is_file()
+    assert by[("S2", 4)]["verdict"] == "PASS"
+    assert lines[-1]["type"] == "lot"
+    state = load_state(tmp_path / "lot")
+    assert [a.outcome for a in state.attempts] == ["kept", "excluded", "kept", "no file", "kept",
+                                                   "excluded", "kept"]
+    _assert_equal_to_qc(lines, _qc(tmp_path, spec))
+
+
+def test_interactive_repeat_note_skip(tmp_path):
+    """Prompts on stdin: fire, repeat (the first file set aside in excluded/), a note, skip
+    the second specimen; the lot verdict is qc's."""
+    spec = _spec_2x2(tmp_path)
+    lines, err = _rig(tmp_path, spec, None, "lot", "--lot", "L2", "--specimens", "S1,S2",
+                      "--shots", "1", stdin="\nr\nn chipped corner\ns\n")
+    assert "S1 shot 1/1" in err and "[Enter] fire" in err
+    shots = [r for r in lines if r["type"] == "shot"]
+    assert [(r["specimen"], r["attempt"]) for r in shots] == [("S1", 1), ("S1", 2)]
+    assert (tmp_path / "lot" / "excluded" / "S1_1.h5").is_file()
+    assert sorted(p.name for p in (tmp_path / "lot").glob("*.h5")) == ["S1_2.h5"]
+    state = load_state(tmp_path / "lot")
+    assert state.attempts[0].outcome == "excluded"
+    assert state.attempts[0].excluded_why == "repeated by the operator"
+    assert state.attempts[1].notes == ["chipped corner"]
+    assert state.skipped == ["S2"]
+    lot = lines[-1]
+    assert lot["type"] == "lot" and lot["skipped"] == ["S2"]
+    assert lot["verdict"] == "INCOMPLETE"  # one specimen of the two the spec requires
+    _assert_equal_to_qc(lines, _qc(tmp_path, spec))
+
+
+def test_resume_and_finished_lot(tmp_path):
+    """A second run on the folder resumes from the state file (no shot fired twice)."""
+    spec = _spec_2x2(tmp_path)
+    plan1 = tmp_path / "p1.toml"
+    plan1.write_text('lot = "L3"\nspecimens = ["S1"]\nshots_per_specimen = 1\n')
+    lines, _ = _rig(tmp_path, spec, plan1)
+    assert [r["type"] for r in lines] == ["shot", "lot"]
+    lines, err = _rig(tmp_path, spec, plan1)
+    assert "was finished" in err and [r["type"] for r in lines] == ["lot"]
+    # a state whose plan is not finished: the session fires only what is missing
+    st = json.loads((tmp_path / "lot" / STATE_NAME).read_text())
+    st["plan"]["shots_per_specimen"], st["finished"] = 2, False
+    (tmp_path / "lot" / STATE_NAME).write_text(json.dumps(st))
+    lines, err = _rig(tmp_path, spec, plan1)
+    assert "resuming lot L3" in err
+    assert [(r["type"], r.get("attempt")) for r in lines] == [("shot", 2), ("lot", None)]
+
+
+def test_refusals(tmp_path):
+    spec = _spec_2x2(tmp_path)
+    lot = tmp_path / "lot"
+    lot.mkdir()
+    (lot / "other.h5").write_bytes(b"")
+    res = runner.invoke(app, ["rig", "--port", PORT, "--rig", str(RIG), "--spec", str(spec),
+                              "--lot-dir", str(lot), "--plan", str(_plan(tmp_path))])
+    assert res.exit_code == 1 and "already holds trace files" in res.stderr
+    (lot / "other.h5").unlink()
+    (lot / STATE_NAME).write_text("{not json")
+    res = runner.invoke(app, ["rig", "--port", PORT, "--rig", str(RIG), "--spec", str(spec),
+                              "--lot-dir", str(lot), "--plan", str(_plan(tmp_path))])
+    assert res.exit_code == 1 and "not a labqc rig session state" in res.stderr
+    res = runner.invoke(app, ["rig", "--port", PORT, "--rig", str(RIG), "--spec", str(spec),
+                              "--lot-dir", str(tmp_path / "new"), "--plan",
+                              str(_plan(tmp_path)), "--lot", "X"])
+    assert res.exit_code == 1 and "--lot" in res.stderr
+
+
+@pytest.mark.parametrize("body, words", [
+    ('lot = "L"\nspecimens = ["S1"]\n', "missing key 'shots_per_specimen'"),
+    ('lot = "L"\nspecimens = ["S 1"]\nshots_per_specimen = 1\n', "specimen ID 'S 1'"),
+    ('lot = "L"\nspecimens = ["S1", "S1"]\nshots_per_specimen = 1\n', "twice"),
+    ('lot = "L"\nspecimens = ["S1"]\nshots_per_specimen = 0\n', "[1, 1000]"),
+    ('lot = "L"\nspecimens = ["S1"]\nshots_per_specimen = 1\ncolour = 1\n', "unknown key"),
+    ('lot = "L"\nspecimens = ["S1"]\nshots_per_specimen = 1\n[sim]\n"S9_1" = "v=0.3"\n',
+     "[sim] key 'S9_1'"),
+    ('lot = ""\nspecimens = ["S1"]\nshots_per_specimen = 1\n', "non-empty"),
+])
+def test_plan_errors_name_the_key(body, words):
+    with pytest.raises(LabqcError) as exc:
+        parse_plan(body, source="p.toml")
+    assert words in str(exc.value) and "p.toml" in str(exc.value)
+
+
+def test_plan_file_round_trip(tmp_path):
+    p = _plan(tmp_path, '[sim]\n"S1_2" = "disconnect=0.1"\n')
+    plan = load_plan(p)
+    assert plan.specimens == ("S1", "S2") and plan.shots_per_specimen == 2
+    assert plan.max_repeats == 2 and plan.sim == {"S1_2": "disconnect=0.1"}
+    assert type(plan).from_dict(plan.as_dict()) == plan
+
+
+def test_attempt_port_gives_each_shot_its_seed():
+    assert _attempt_port("/dev/ttyUSB0", 3, "") == "/dev/ttyUSB0"
+    a = _attempt_port("sim://laser?realtime=0", 0, "")
+    b = _attempt_port("sim://laser?realtime=0", 1, "disconnect=0.1")
+    assert a == "sim://laser?realtime=0&seed=0"
+    assert b == "sim://laser?realtime=0&seed=1&disconnect=0.1"
+    assert _attempt_port("sim://laser?seed=10", 2, "seed=99") == "sim://laser?seed=99"
+
+
+def test_shot_verdict_rules():
+    judged = {"status": "fail", "reasons": ["specimen S1: tau ..."], "impacts": {
+        "S1_1.h5": {"status": "ok", "reason": "", "checks": []},
+        "S1_2.h5": {"status": "excluded", "reason": "impact velocity V = 0.2 m/s ...",
+                    "checks": []},
+        "S1_3.h5": {"status": "ok", "reason": "", "checks": [
+            {"passed": False, "message": "impact S1_3.h5 (specimen S1): peak_g ..."}]}}}
+    assert shot_verdict(judged, "S1_1.h5", complete=False) == ("PASS", [])
+    assert shot_verdict(judged, "S1_1.h5", complete=True) == ("FAIL", ["specimen S1: tau ..."])
+    v, why = shot_verdict(judged, "S1_2.h5", complete=True)
+    assert v == "REPEAT" and why == ["S1_2.h5: excluded: impact velocity V = 0.2 m/s ..."]
+    assert shot_verdict(judged, "S1_3.h5", complete=False) == (
+        "FAIL", ["impact S1_3.h5 (specimen S1): peak_g ..."])
