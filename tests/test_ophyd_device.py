@@ -58,6 +58,11 @@ def test_bad_arguments_and_trigger_before_stage():
         LaserPosition(SIM, timeout=0)
     with pytest.raises(DriverError, match="stage the device before triggering"):
         LaserPosition(SIM).trigger()
+    shot = ImpactShot(SIM, out_dir=".")
+    with pytest.raises(DriverError, match="kickoff"):
+        shot.complete()
+    with pytest.raises(DriverError, match="no finished shot to collect"):
+        list(shot.collect())
 
 
 def test_count_reads_the_rest_position_with_units():

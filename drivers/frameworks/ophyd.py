@@ -33,9 +33,8 @@ from ophyd import Device, DeviceStatus, Kind, Signal
 from ophyd.signal import SignalRO
 
 from drivers.errors import DriverError
-from labqc.acquisition import AcquisitionSettings, acquire
+from labqc.acquisition import AcquisitionSettings, acquire, sensor_driver
 from labqc.acquisition.ports import sim_port_for_rig
-from labqc.acquisition.run import sensor_driver
 from labqc.io import read_record_h5
 from labqc.rig import Rig, load_rig, reference_rig
 
@@ -104,7 +103,7 @@ def _run(status: DeviceStatus, work) -> DeviceStatus:
     def target():
         try:
             work()
-        except Exception as exc:  # noqa: BLE001 - handed to the RunEngine through the status
+        except BaseException as exc:  # noqa: BLE001 - to the RunEngine through the status
             status.set_exception(exc)
         else:
             status.set_finished()
@@ -250,6 +249,7 @@ class ImpactShot(Device):
         self.settings = settings
         self.context = {"specimen_id": specimen_id, "lot_id": lot_id, "operator": operator}
         self.result = None
+        self._record = None
         self._shots = 0
         self._complete: DeviceStatus | None = None
         self._t_fire: float | None = None
@@ -263,7 +263,7 @@ class ImpactShot(Device):
         if self._complete is not None and not self._complete.done:
             raise DriverError(f"{self.name}: a shot is running; wait for complete()")
         started, finished = DeviceStatus(self), DeviceStatus(self)
-        self._complete, self._t_fire, self.result = finished, None, None
+        self._complete, self._t_fire, self.result, self._record = finished, None, None, None
         path = self._path()
         self.out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -294,13 +294,20 @@ class ImpactShot(Device):
             raise DriverError(f"{self.name}: kickoff() first")
         return self._complete
 
+    def _finished_record(self):
+        if self.result is None:
+            raise DriverError(f"{self.name}: no finished shot to collect (kickoff, complete)")
+        if self._record is None:
+            self._record = read_record_h5(self.result.path)
+        return self._record
+
     def describe_collect(self) -> dict[str, dict[str, dict[str, Any]]]:
         """One stream, ``<name>``: position [m] (precision: the trace's count step), time
         since FIRE [s], valid."""
         src = f"labqc:{self.port_url}"
         position = {"source": src, "dtype": "number", "shape": [], "units": "m"}
         if self.result is not None:
-            p = _data_precision(read_record_h5(self.result.path).position)
+            p = _data_precision(self._finished_record().position)
             if p is not None:
                 position["precision"] = p
         return {self.name: {
@@ -311,9 +318,7 @@ class ImpactShot(Device):
 
     def collect(self):
         """One event per sample of the finished trace file (time stamps: FIRE + time)."""
-        if self.result is None:
-            raise DriverError(f"{self.name}: no finished shot to collect (kickoff, complete)")
-        rec = read_record_h5(self.result.path)
+        rec = self._finished_record()
         t0 = self._t_fire if self._t_fire is not None else time.time()
         keys = (f"{self.name}_position", f"{self.name}_time", f"{self.name}_valid")
         for x, t, ok in zip(rec.position.tolist(), rec.time.tolist(), rec.valid.tolist(),
