@@ -198,8 +198,10 @@ def _departure_solve(tt, x, t_dep, p, direction, accel, dt, n_terms=2):
         y = x - 0.5 * accel * (tt * dt) ** 2
     n_free = len(cols)
     cols.append(-g)
-    if n_terms == 2:
+    if n_terms >= 2:
         cols.append(-g * s)
+    if n_terms == 3:
+        cols.append(-g * s * s)
     A = np.column_stack(cols)
     c, *_ = np.linalg.lstsq(A, y, rcond=None)
     if c[n_free] < 0.0:  # a departure must pull the trace back from the free run
@@ -214,7 +216,8 @@ def _departure_solve(tt, x, t_dep, p, direction, accel, dt, n_terms=2):
 
 def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None = None,
                   acceleration: float | None = None, search: float = 8.0,
-                  n_terms: int = 2) -> DepartureFit:
+                  n_terms: int = 2,
+                  p_bounds: tuple[float, float] | None = None) -> DepartureFit:
     """Fit where a trace departs from a free run (contact onset or separation).
 
     Parameters
@@ -236,6 +239,11 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
     n_terms : {1, 2}
         Deviation ``c1·s^p`` (1) or ``c1·s^p + c2·s^{p+1}`` (2, allows the fit to reach
         further into the contact).
+    p_bounds : (float, float), optional
+        Admissible exponents p (default (1.2, 7.0)). Physics narrows it where it is known:
+        at the onset of a sphere or paraboloid on a linear viscoelastic specimen the
+        deviation grows as s^3.5 (instantaneous modulus) to s^3 (creep ~ sqrt(t)), and an
+        unbounded p lets a soft onset pass for a kink (p ~ 2) several samples late.
 
     Returns
     -------
@@ -245,8 +253,8 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
 
     t = np.asarray(t, float)
     x = np.asarray(x, float)
-    if n_terms not in (1, 2):
-        raise LabqcError("n_terms must be 1 or 2")
+    if n_terms not in (1, 2, 3):
+        raise LabqcError("n_terms must be 1, 2 or 3")
     if direction not in (1, -1):
         raise LabqcError("direction must be +1 (onset) or -1 (separation)")
     n_lin = 3 if acceleration is None else 2
@@ -257,16 +265,23 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
     tt = (t - t_ref) / dt  # time in samples from the reference
     g0 = (t_guess - t_ref) / dt
 
+    p_lo, p_hi = _P_BOUNDS if p_bounds is None else (float(p_bounds[0]), float(p_bounds[1]))
+    if not 0.0 < p_lo < p_hi:
+        raise LabqcError(f"p_bounds must be 0 < low < high, got {p_bounds}")
+    p_grid = _P_GRID[(_P_GRID >= p_lo) & (_P_GRID <= p_hi)]
+    if p_grid.size < 2:
+        p_grid = np.linspace(p_lo, p_hi, 3)
+
     def cost(theta):
         t_dep, p = theta
-        if not _P_BOUNDS[0] <= p <= _P_BOUNDS[1]:
+        if not p_lo <= p <= p_hi:
             return np.inf
         _, r = _departure_solve(tt, x, t_dep, p, direction, acceleration, dt, n_terms)
         return float(r @ r)
 
-    best = (np.inf, g0, 3.5)
+    best = (np.inf, g0, float(np.clip(3.5, p_lo, p_hi)))
     for t_dep in np.arange(g0 - search, g0 + search + 1e-9, 0.5):
-        for p in _P_GRID:
+        for p in p_grid:
             c = cost((t_dep, p))
             if c < best[0]:
                 best = (c, t_dep, p)

@@ -107,6 +107,13 @@ class AnalysisLimits:
         [samples].
     onset_warn_samples : float
         An onset uncertain by more than this is reported [samples].
+    onset_p_bounds : (float, float)
+        Admissible exponents of the onset departure ``s^p`` (sphere or paraboloid on a
+        linear viscoelastic specimen: 3 to 3.5 in theory; margin for the two-term fit).
+    onset_sensitivity_fraction : float
+        Without a surface reference the onset is fitted again over this fraction of the
+        loading the main fit uses; the change of t0 enters its uncertainty (the model
+        error of the power-law departure, which the fit statistics do not see).
     separation_model_error : float
         Model error of the separation fit (synthetic viscoelastic traces) [samples].
     separation_pilot_error : float
@@ -189,6 +196,8 @@ class AnalysisLimits:
     surface_samples: float = 2.0
     onset_model_error: float = 0.5
     onset_warn_samples: float = 0.5
+    onset_p_bounds: tuple[float, float] = (2.5, 5.0)
+    onset_sensitivity_fraction: float = 0.85
     separation_model_error: float = 2.0
     separation_pilot_error: float = 4.0
     rebound_stop_fraction: float = 0.2

@@ -623,9 +623,14 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
     while i_win < i_pk and pil.x[i_win] < frac_level:
         i_win += 1
     sel = ap.i_start + np.flatnonzero(ok[ap.i_start: i_win + 1])
+
+    def departure(idx):
+        return fit_departure(t[idx], x[idx], float(t[i_on_r]), 1, t_ref=float(t[i_on_r]),
+                             acceleration=ap.accel_prior, n_terms=lim.onset_terms,
+                             p_bounds=lim.onset_p_bounds)
+
     try:
-        dep_on = fit_departure(t[sel], x[sel], float(t[i_on_r]), 1, t_ref=float(t[i_on_r]),
-                               acceleration=ap.accel_prior, n_terms=lim.onset_terms)
+        dep_on = departure(sel)
     except LabqcError:
         dep_on = None
     if surface is not None:
@@ -652,9 +657,28 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
         if dep_on is None:
             raise LabqcError("contact onset could not be fitted: too few samples in the loading")
         t0 = dep_on.t_dep
-        # statistical part from the fit, plus the model error of the power-law departure
-        # measured on synthetic Hertz / Hunt–Crossley traces
-        t0_std = math.hypot(dep_on.t_dep_std, lim.onset_model_error * dt)
+        # statistical part from the fit, plus the model error of the power-law departure:
+        # a floor measured on synthetic Hertz / Hunt–Crossley traces and the change of t0
+        # when the fit stops earlier in the loading (a departure law that does not hold
+        # over the whole window moves t0 with the window; the fit statistics cannot see it)
+        sens = 0.0
+        i_alt = i_on_r
+        alt_level = x_s_r + lim.onset_sensitivity_fraction * (frac_level - x_s_r)
+        while i_alt < i_win and pil.x[i_alt] < alt_level:
+            i_alt += 1
+        sel_alt = ap.i_start + np.flatnonzero(ok[ap.i_start: i_alt + 1])
+        if sel_alt.size < sel.size:
+            try:
+                alt = departure(sel_alt)
+                # nested fits: their difference has the variance var_alt - var_main from
+                # the noise alone; only the excess is model error
+                excess = ((alt.t_dep - t0) ** 2
+                          - max(alt.t_dep_std ** 2 - dep_on.t_dep_std ** 2, 0.0))
+                sens = math.sqrt(max(excess, 0.0))
+            except LabqcError:
+                sens = 0.0
+        t0_std = math.sqrt(dep_on.t_dep_std ** 2 + (lim.onset_model_error * dt) ** 2
+                           + sens ** 2)
         x_s = float(pre.position(t0))
         method = "departure fit"
         if t0_std > lim.onset_warn_samples * dt:

@@ -1,0 +1,62 @@
+"""Contact onset without a surface reference on soft, slow-rising contacts.
+
+Oracle: the impact solver's contact history (half-space MDR, tol 1e-6) embedded in a
+synthetic trace; the onset and u_max are known exactly. Before the exponent of the
+departure law was bounded by the physics (s^3 .. s^3.5 for a sphere on a linear
+viscoelastic specimen), these traces were analysed with u_max 10-20 % off (the fit took a
+p ~ 2 kink several samples late) and, on the 100 mm block, with a stated uncertainty 25x
+too small (benchmarks/coverage.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from labqc.materials import material
+from labqc.signal import RigParams, analyse_impact
+from labqc.signal.features import fit_departure
+from labqc.signal.synthetic import ContactHistory, synthetic_trace
+from labqc.solvers import Impactor, simulate
+
+M, R, FRICTION = 6.28, 0.025, 0.42076
+
+
+@pytest.fixture(scope="module")
+def soft_maxwell():
+    """A held-out soft Maxwell foam of the coverage benchmark (a_max ~ 3 m/s^2)."""
+    r = simulate(material("MX", E=275697.0, tau=1.00008),
+                 Impactor(R=R, M=M, V=0.43352, friction=FRICTION, shape="sphere"), tol=1e-6)
+    return ContactHistory.from_result(r)
+
+
+@pytest.mark.parametrize("fs", [1200.0, 5000.0])
+def test_soft_onset_without_surface_reference(soft_maxwell, fs):
+    errs, zs = [], []
+    for seed in range(4):
+        tr, truth = synthetic_trace(soft_maxwell, 0.43352, FRICTION / M, fs=fs, noise=2e-6,
+                                    seed=15956796 + seed)
+        k = analyse_impact(tr, RigParams(M=M, R=R, friction_force=FRICTION,
+                                         surface_position=None, profile="sphere"))
+        p = k.provenance["onset_fit"]["p"]
+        assert 2.5 <= p <= 5.0, p
+        errs.append(k.u_max / truth["u_max"] - 1)
+        zs.append((k.u_max - truth["u_max"]) / k.uncertainty["u_max"])
+    # accuracy: within 5 % at 1.2 kHz, 3 % at 5 kHz (the unbounded fit: 3.5 % and 5.4 %);
+    # honesty: within 4 of its own sigmas
+    assert np.max(np.abs(errs)) <= (0.05 if fs < 2e3 else 0.03), errs
+    assert np.max(np.abs(zs)) <= 4.0, zs
+
+
+def test_departure_exponent_bounds_are_respected_and_checked():
+    rng = np.random.default_rng(3)
+    t = np.arange(200) * 1e-3
+    s = np.maximum(t - 0.1, 0.0) / 1e-3
+    x = 0.3 * t - 2e-9 * s ** 3.5 + rng.normal(0.0, 1e-7, t.size)
+    free = fit_departure(t, x, 0.1, 1, n_terms=1)
+    bounded = fit_departure(t, x, 0.1, 1, n_terms=1, p_bounds=(3.0, 3.2))
+    assert 3.0 <= bounded.p <= 3.2
+    assert abs(free.p - 3.5) < 0.3, free.p  # the exact law is found without bounds
+    assert bounded.sigma >= free.sigma  # a narrower admissible range cannot fit better
+    with pytest.raises(Exception, match="p_bounds"):
+        fit_departure(t, x, 0.1, 1, p_bounds=(4.0, 3.0))
