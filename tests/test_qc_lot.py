@@ -80,9 +80,15 @@ def test_out_of_spec_specimen_fails_the_lot_and_is_named(tmp_path, nominal):
     js = json.loads(Path(res.outputs["json"]).read_text())
     assert js["verdict"] == "fail" and js["passed"] is False
     assert js["specimens"][1]["id"] == "S2" and js["specimens"][1]["status"] == "fail"
-    rows = list(csv.DictReader(Path(res.outputs["csv"]).open()))
+    raw = Path(res.outputs["csv"]).read_bytes()
+    assert raw.startswith(b"\xef\xbb\xbf"), "UTF-8 with a byte-order mark (Excel)"
+    rows = list(csv.DictReader(Path(res.outputs["csv"]).open(encoding="utf-8-sig",
+                                                             newline="")))
     assert len(rows) == 9 and rows[3]["specimen"] == "S2" and rows[3]["status"] == "ok"
-    assert abs(float(rows[0]["u_max"]) - res.impacts[0].values["u_max"]) < 1e-15
+    # units in the headers, SI values in full precision
+    assert abs(float(rows[0]["u_max [m]"]) - res.impacts[0].values["u_max"]) < 1e-15
+    assert float(rows[0]["u(u_max) [m]"]) == res.impacts[0].uncertainty["u_max"]
+    assert {"V [m/s]", "restitution [1]", "t_u [s]", "peak_g [g]"} <= set(rows[0])
     reg = read_register(res.outputs["register"])
     assert len(reg) == 1 and reg[0]["lot"] == "A-1" and reg[0]["verdict"] == "fail"
     assert reg[0]["values"]["gamma"][1] == pytest.approx(s2.identification.parameters["gamma"])

@@ -9,7 +9,7 @@ from typing import Any
 from labqc.qc.result import LotResult, display
 from labqc.qc.spec import MEASURED_QUANTITIES, MODEL_PARAMETERS
 
-__all__ = ["qc_text", "demo_text", "progress_printer"]
+__all__ = ["qc_text", "demo_text", "progress_printer", "PLAIN_INTERVAL_S"]
 
 
 def qc_text(r: LotResult) -> str:
@@ -56,23 +56,64 @@ def demo_text(d) -> str:
     return "\n".join(lines)
 
 
-def progress_printer(enabled: bool = True):
-    """``(callback(stage, done, total), finish())`` showing one throttled line on stderr."""
-    state: dict[str, Any] = {"last": 0.0, "shown": False}
+#: Without a terminal, the longest time between two plain progress lines [s].
+PLAIN_INTERVAL_S = 5.0
+
+
+def progress_printer(enabled: bool = True, stream=None, terminal: bool | None = None):
+    """``(callback(stage, done, total), finish())`` showing progress on stderr.
+
+    On a terminal one line is rewritten in place (``\\r``, throttled to 5 per second).
+    Otherwise (a redirected log, a pipe, CI) whole lines are written, no ``\\r``: one when
+    a stage finishes and at most one every :data:`PLAIN_INTERVAL_S` seconds meanwhile.
+
+    Parameters
+    ----------
+    enabled : bool
+        False: show nothing.
+    stream : file, optional
+        Where to write (default ``sys.stderr`` at each call).
+    terminal : bool, optional
+        Force the terminal (True) or plain-line (False) form; default: ``stream.isatty()``.
+    """
+    state: dict[str, Any] = {"last": 0.0, "shown": False, "stage": None}
+
+    def out():
+        return stream if stream is not None else sys.stderr
+
+    def is_tty() -> bool:
+        if terminal is not None:
+            return terminal
+        try:
+            return bool(out().isatty())
+        except (AttributeError, ValueError):
+            return False
 
     def show(stage: str, done: int, total: int) -> None:
         if not enabled:
             return
         now = time.monotonic()
-        if done < total and now - state["last"] < 0.2:
-            return
-        state["last"], state["shown"] = now, True
-        sys.stderr.write(f"\r{stage:<15} {done}/{total}".ljust(40))
-        sys.stderr.flush()
+        f = out()
+        if is_tty():
+            if done < total and now - state["last"] < 0.2:
+                return
+            state["last"], state["shown"] = now, True
+            f.write(f"\r{stage:<15} {done}/{total}".ljust(40))
+        else:
+            new_stage = stage != state["stage"]
+            if done < total and not new_stage and now - state["last"] < PLAIN_INTERVAL_S:
+                return
+            if done < total and new_stage:  # a stage's first line waits for some progress
+                state["stage"], state["last"] = stage, now
+                return
+            state["last"], state["stage"] = now, stage
+            f.write(f"{stage} {done}/{total}\n")
+        f.flush()
 
     def finish() -> None:
         if state["shown"]:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+            out().write("\n")
+            out().flush()
+            state["shown"] = False
 
     return show, finish

@@ -12,14 +12,31 @@ from labqc.qc.spc import Stats
 from labqc.qc.spec import MEASURED_QUANTITIES, Band, ProductSpec
 
 __all__ = ["ImpactRecord", "Check", "SpecimenResult", "LotResult", "display", "CSV_COLUMNS",
-           "VERDICTS"]
+           "VERDICTS", "csv_header", "CSV_ENCODING"]
 
 VERDICTS = ("pass", "fail", "incomplete")
 
-#: Columns of the CSV table (one row per trace file).
+#: Columns of the CSV table (one row per trace file): the keys of the values.
 CSV_COLUMNS = ("lot", "product", "specimen", "impact", "file", "status", "reason", "V",
                *MEASURED_QUANTITIES, "u_V", "u_u_max", "u_t_u", "u_a_max", "u_v_final",
                "u_restitution", "sha256")
+#: Quantities whose standard uncertainty the CSV table gives (columns ``u(q) [unit]``).
+_CSV_UNCERTAIN = ("V", "u_max", "t_u", "a_max", "v_final", "restitution")
+
+
+def _csv_unit(q: str) -> str:
+    unit = "m/s" if q == "V" else MEASURED_QUANTITIES[q][0]
+    return "1" if unit in ("", "1") else unit
+
+
+def csv_header() -> list[str]:
+    """The CSV table's header row: :data:`CSV_COLUMNS` with their SI unit in brackets
+    (``V [m/s]``, ``u_max [m]``, ``restitution [1]``; standard uncertainties
+    ``u(u_max) [m]``); text columns have none."""
+    head = list(CSV_COLUMNS[:7])
+    head += [f"{q} [{_csv_unit(q)}]" for q in ("V", *MEASURED_QUANTITIES)]
+    head += [f"u({q}) [{_csv_unit(q)}]" for q in _CSV_UNCERTAIN]
+    return [*head, "sha256"]
 
 _DISPLAY = {"m": ("mm", 1e3), "s": ("ms", 1e3), "Pa": ("kPa", 1e-3)}
 
@@ -362,19 +379,27 @@ class LotResult:
         }
 
     def csv_text(self) -> str:
-        """The CSV table: one row per trace file (SI units, ``CSV_COLUMNS``)."""
+        """The CSV table: one row per trace file, SI units named in the header
+        (:func:`csv_header`), comma-separated, ``.`` as decimal mark, numbers in full
+        precision, CRLF line ends (RFC 4180). Written with a UTF-8 byte-order mark
+        (:data:`CSV_ENCODING`) so that Excel reads the non-ASCII text (µ, Π, ≥) right."""
         buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(CSV_COLUMNS)
+        w = csv.writer(buf, lineterminator="\r\n")
+        w.writerow(csv_header())
         for i in self.impacts:
             row: list[Any] = [self.lot_id, self.spec.code, i.specimen,
                               "" if i.impact is None else i.impact, i.file, i.status, i.reason]
             for q in ("V", *MEASURED_QUANTITIES):
                 v = _num(i.values.get(q))
                 row.append("" if v is None else repr(v))
-            for q in ("V", "u_max", "t_u", "a_max", "v_final", "restitution"):
+            for q in _CSV_UNCERTAIN:
                 v = _num(i.uncertainty.get(q))
                 row.append("" if v is None else repr(v))
             row.append(i.sha256)
             w.writerow(row)
         return buf.getvalue()
+
+
+#: Encoding of the CSV file ``run_qc`` writes: UTF-8 with a byte-order mark (Excel takes a
+#: BOM-less file for the local code page; Python reads it back with ``encoding="utf-8-sig"``).
+CSV_ENCODING = "utf-8-sig"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from labqc._json import to_jsonable as _jsonable
 from labqc.errors import LabqcError
-from labqc.io.atomic import atomic_write_text
+from labqc.io.atomic import atomic_write_bytes, atomic_write_text
 from labqc.qc.evaluate import evaluate_lot
 from labqc.qc.register import (
     auto_baseline,
@@ -23,7 +23,7 @@ from labqc.qc.register import (
     register_lock,
     write_register,
 )
-from labqc.qc.result import LotResult
+from labqc.qc.result import CSV_ENCODING, LotResult
 from labqc.qc.spec import ProductSpec, load_spec
 
 __all__ = ["run_qc", "default_report_path", "DEFAULT_REPORT_DIR"]
@@ -115,7 +115,7 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         result.provenance.setdefault("timing", {})["report_s"] = time.perf_counter() - t0
     atomic_write_text(outputs["json"], json.dumps(_jsonable(result.summary()), indent=1,
                                                   ensure_ascii=False) + "\n")
-    atomic_write_text(outputs["csv"], result.csv_text())
+    atomic_write_bytes(outputs["csv"], result.csv_text().encode(CSV_ENCODING))
     if reg_path:
         with register_lock(reg_path):  # another run may have added its lot meanwhile
             lots = merge_entry(read_register(reg_path), entry)
