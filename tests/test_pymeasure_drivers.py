@@ -249,6 +249,11 @@ def test_adapter_port_reads_what_a_protocol_adapter_holds():
     assert port.read(10) == b"", "nothing left: a quiet line"
     with pytest.raises(AttributeError):
         port.sim_truth  # noqa: B018 - the mock connection is never asked
+    assert port.baudrate is None, "no line speed known"
+    port.baudrate = 115200
+    assert port.baudrate == 115200 == adapter.connection.baudrate
+    given = ProtocolAdapter([], connection_attributes={"baudrate": 691200})
+    assert AdapterPort(given).baudrate == 691200
 
 
 @needs_pymeasure

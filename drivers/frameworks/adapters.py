@@ -135,17 +135,23 @@ class AdapterPort:
 
     @property
     def baudrate(self) -> int | None:
-        """Line speed [Bd] of the serial port (the last one set on other adapters)."""
+        """Line speed [Bd]: the serial port's; on other adapters the connection's integer
+        ``baudrate`` (``expected_protocol(..., connection_attributes={"baudrate": 921600})``),
+        else the last one set (None before)."""
         if self._serial is not None:
             return self._serial.baudrate
-        return self._baudrate
+        conn_baud = getattr(getattr(self.adapter, "connection", None), "baudrate", None)
+        return conn_baud if isinstance(conn_baud, int) else self._baudrate
 
     @baudrate.setter
     def baudrate(self, baud: int) -> None:
         if self._serial is not None:
             self._serial.baudrate = baud
-        else:
-            self._baudrate = int(baud)
+            return
+        self._baudrate = int(baud)
+        conn = getattr(self.adapter, "connection", None)
+        if conn is not None:
+            conn.baudrate = int(baud)
 
     @property
     def is_open(self) -> bool:

@@ -33,6 +33,7 @@ from pymeasure.adapters import Adapter, SerialAdapter
 from pymeasure.instruments import Instrument
 
 from drivers.errors import DriverError
+from drivers.frameworks.adapters import as_port
 from drivers.launcher import Launcher
 from drivers.optoncdt.ild1420 import _DEFAULT_BAUD, ILD1420
 
@@ -76,7 +77,8 @@ class _OnAdapter:
     def _attach(self, adapter: Any, name: str, baudrate: int, **driver_kwargs) -> None:
         Instrument.__init__(self, serial_adapter(adapter, baudrate=baudrate), name,
                             includeSCPI=False)
-        self._driver.__init__(self, self.adapter, **driver_kwargs)
+        # the shim here, not left to the driver: a driver that takes a port only works too
+        self._driver.__init__(self, as_port(self.adapter), **driver_kwargs)
 
     @classmethod
     def open(cls, url: str, **kwargs):
