@@ -50,7 +50,16 @@ from labqc.signal.smoothing import noise_gain
 from labqc.solvers import Impactor, simulate
 from labqc.solvers.hertz import hertz_scales
 
-__all__ = ["RefineSettings", "refine"]
+__all__ = ["RefineSettings", "refine", "data_tolerance"]
+
+
+def data_tolerance(data) -> float:
+    """Solver tolerance tied to the traces: the smallest 2 noise / (u_max sqrt(n_contact))
+    of the impacts (twice the relative statistical resolution of the peak penetration),
+    within [1e-5, 1e-3]."""
+    vals = [2.0 * d.sigma / (max(d.u_max, 1e-9) * math.sqrt(max(d.n_contact, 1)))
+            for d in data]
+    return float(min(max(min(vals), 1e-5), 1e-3))
 
 
 def _fmt(v: float) -> str:
@@ -65,9 +74,12 @@ class RefineSettings:
 
     Attributes
     ----------
-    tol : float
-        Solver tolerance of the simulations (1e-4 keeps the solver error below the noise of a
-        1.2 kHz, 2 µm trace).
+    tol : float or None
+        Solver tolerance of the simulations. Default (None): tied to the data, twice the
+        statistical resolution of the peak penetration, ``2 noise / (u_max sqrt(n_contact))``
+        (trace noise, samples in the contact), within [1e-5, 1e-3]: the smooth mode's error
+        is 0.3-0.7 tol (``docs/solver.md``), so the solver error stays below the resolution
+        (9e-5 for a 2 µm, 1.2 kHz trace of the reference rig).
     post : float
         Longest rebound free run fitted after separation, in contact times (never beyond the
         free run the trace analysis accepted).
@@ -78,19 +90,35 @@ class RefineSettings:
     max_nfev : int
         Most iterations (residual evaluations) of the least-squares solver.
     diff_step : float
-        Finite-difference step of the material parameters (in q).
+        Finite-difference step of the material parameters (in q: logarithms or the shape
+        coordinate). The smooth solver mode makes forward differences at 1e-5 reliable
+        (``tests/test_solver_smooth.py``); the adaptive mode needs ~1e-3 and secants.
+    smooth : bool
+        Simulate in the smooth mode (:mod:`labqc.solvers.smooth`, default): one adaptive
+        planning run per impact at the start, then a fixed discretisation, so the misfit is
+        differentiable and the Jacobian at the solution is the covariance's. False: the
+        adaptive solver for every simulation (the behaviour before issue 15; slower).
+    fe_resolution : int or None
+        FE resolution (cells across the contact zone) on a finite specimen; default the FE
+        model's default (24: force error ~0.1-0.2 %, ``docs/fe.md``) whatever ``tol``.
     """
 
-    tol: float = 1e-4
+    tol: float | None = None
     post: float = 3.0
     pre: float = 3.0
     use_velocity: bool = False
     max_nfev: int = 100
-    diff_step: float = 1e-3
+    diff_step: float = 1e-5
+    smooth: bool = True
+    fe_resolution: int | None = None
 
     def __post_init__(self):
-        if not (1e-7 <= self.tol <= 1e-2):
-            raise LabqcError(f"refine tol must lie in [1e-7, 1e-2], got {self.tol!r}")
+        if self.tol is not None and not (1e-7 <= self.tol <= 1e-2):
+            raise LabqcError(f"refine tol must lie in [1e-7, 1e-2] (or None: tied to the "
+                             f"trace noise), got {self.tol!r}")
+        if self.fe_resolution is not None and not (8 <= int(self.fe_resolution) <= 64):
+            raise LabqcError(f"fe_resolution must lie in [8, 64] cells, got "
+                             f"{self.fe_resolution!r}")
         if not (0 <= self.post <= 10 and 0 <= self.pre <= 10):
             raise LabqcError("pre and post must lie in [0, 10] contact times")
         if int(self.max_nfev) < 5:
@@ -127,6 +155,8 @@ class _Impact:
             raise LabqcError(f"impact {imp.label or ''}: fewer than 10 valid samples in the "
                              "contact; refinement needs more")
         self.sigma = max(float(kin.noise), 1e-9)
+        self.n_contact = int(((self.t >= self.t0) & (self.t <= self.t0 + tc)).sum())
+        self.u_max = float(kin.u_max)
         self.dt = float(np.median(np.diff(t)))
         self.V = float(imp.V)
         self.d = max(float(kin.friction_decel), 0.0) if math.isfinite(
@@ -193,6 +223,9 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     """
     from scipy.optimize import least_squares  # deliberately lazy: scipy.optimize is heavy
 
+    from labqc.fe.compliance import DEFAULT_RESOLUTION
+    from labqc.solvers.smooth import simulate_smooth, smooth_plan
+
     t_begin = time.perf_counter()
     s = settings or RefineSettings()
     setup = setup or RigSetup()
@@ -230,13 +263,31 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     n_sim = [0]
     failures: list[str] = []
     cache: dict[bytes, list] = {}
+    tol = s.tol if s.tol is not None else data_tolerance(data)
+    plans: dict[int, object] = {}
+    fe_res = s.fe_resolution or DEFAULT_RESOLUTION
+    if s.smooth:
+        # one adaptive planning run per impact at the start; its discretisation is then fixed
+        mat0 = spec.material(spec.params_from_q(x0[:nq]), setup.nu)
+        for k, dk in enumerate(data):
+            imp0 = Impactor(R=setup.R, M=setup.M, V=float(x0[offs[k] + 1]),
+                            friction=float(x0[offs[k] + 2]) * setup.M, shape=setup.shape)
+            try:
+                plans[k] = smooth_plan(mat0, imp0, setup.specimen(), tol=tol,
+                                       resolution=fe_res)
+            except SimulationError as exc:
+                raise LabqcError(f"impact {dk.imp.label or k}: the start of the refinement "
+                                 f"cannot be simulated: {exc}") from None
+            n_sim[0] += 1
 
-    def run(q, V, d):
+    def run(q, V, d, k=0):
         mat = spec.material(spec.params_from_q(q), setup.nu)
         imp = Impactor(R=setup.R, M=setup.M, V=V, friction=d * setup.M, shape=setup.shape)
         n_sim[0] += 1
         try:
-            return simulate(mat, imp, setup.specimen(), tol=s.tol)
+            if s.smooth:
+                return simulate_smooth(mat, imp, plans[k])
+            return simulate(mat, imp, setup.specimen(), tol=tol)
         except SimulationError as exc:
             if len(failures) < 3:
                 failures.append(str(exc))
@@ -253,7 +304,7 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         if key not in cache:
             if len(cache) > 8:
                 cache.clear()
-            cache[key] = [run(x[:nq], x[offs[k] + 1], x[offs[k] + 2])
+            cache[key] = [run(x[:nq], x[offs[k] + 1], x[offs[k] + 2], k)
                           for k, _ in enumerate(data)]
         return cache[key]
 
@@ -296,9 +347,9 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
                 if k_loc is not None and k != k_loc:
                     continue
                 if j < nq or (j - offs[k]) in (1, 2):
-                    res = run(xp[:nq], xp[offs[k] + 1], xp[offs[k] + 2])
-                    r_m = (impact_rows(k, run(xm[:nq], xm[offs[k] + 1], xm[offs[k] + 2]), xm)
-                           if two else r0[k])
+                    res = run(xp[:nq], xp[offs[k] + 1], xp[offs[k] + 2], k)
+                    r_m = (impact_rows(k, run(xm[:nq], xm[offs[k] + 1], xm[offs[k] + 2], k),
+                                       xm) if two else r0[k])
                 else:
                     res = base[k]
                     r_m = r0[k]
@@ -309,8 +360,16 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
                 J[n_imp_rows:, j] = (pr_p - pr_m) / dh
         return J
 
-    sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                        max_nfev=int(s.max_nfev), ftol=1e-10, xtol=1e-10, gtol=1e-10)
+    n_rows = sum(d.n_res for d in data) + len(priors)
+    if s.smooth:
+        # stop when an iteration gains less than 0.01 in chi2 (the misfit is smooth, so the
+        # trust region's relative reduction test is meaningful at that level)
+        ftol = max(1e-10, 0.005 / max(n_rows, 1))
+        sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+                            max_nfev=int(s.max_nfev), ftol=ftol, xtol=1e-8, gtol=1e-8)
+    else:
+        sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+                            max_nfev=int(s.max_nfev), ftol=1e-10, xtol=1e-10, gtol=1e-10)
     x = sol.x
     r = sol.fun
     n_res = r.size
@@ -332,10 +391,14 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     # parameter (two passes): the simulated trajectory carries small discontinuities where
     # the solver's adaptive step sequence changes (~tol/10 in v_final), which make tiny
     # difference steps meaningless along poorly determined directions.
+    # In the smooth mode the Jacobian at the solution (forward differences, checked against
+    # 1e-7 steps in tests/test_solver_smooth.py) is reliable and used as it is.
     warnings: list[str] = []
-    steps = np.full(nq, s.diff_step)
+    steps = np.full(nq, max(s.diff_step, 1e-3))
     try:
-        for _ in range(3):
+        if s.smooth:
+            cov_all, cond = covariance(np.asarray(sol.jac, float))
+        for _ in range(0 if s.smooth else 3):
             J = jac(x, central=True, steps=steps)
             cov_all, cond = covariance(J)
             sq = np.sqrt(np.maximum(np.diag(cov_all)[:nq], 0.0))
@@ -420,7 +483,9 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         "njev": int(sol.njev or 0), "chi2": chi2, "dof": dof, "chi2_red": s2,
         "n_samples": int(n_res), "nuisance": nuis, "time_s": t_end - t_begin,
         "time_per_impact_s": (t_end - t_begin) / len(data), "status": sol.message,
-        "solver": "mdr" if setup.is_halfspace else "fe (where the finite size matters)",
+        "solver": ("mdr" if setup.is_halfspace else "fe (where the finite size matters)"),
+        "tol": tol, "mode": "smooth" if s.smooth else "adaptive",
+        "plans": [{"solver": p.solver, "steps": p.n_steps} for p in plans.values()],
     }
     prov = {"software": "labqc", "version": __version__, "method": "refine",
             "settings": asdict(s), "setup": setup.as_dict(),

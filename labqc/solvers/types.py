@@ -19,6 +19,14 @@ __all__ = ["Impactor", "Specimen", "ImpactResult", "SHAPES", "BASES"]
 SHAPES = PROFILES
 
 
+def _hermite(s, h, y0, y1, d0, d1):
+    """Cubic Hermite interpolant on [t0, t0 + h] at s = (t - t0)/h from values and slopes."""
+    s2 = s * s
+    s3 = s2 * s
+    return ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * d0 + (3 * s2 - 2 * s3) * y1
+            + (s3 - s2) * h * d1)
+
+
 @dataclass(frozen=True, eq=False)
 class ImpactResult:
     """One simulated impact. Times are measured from contact onset.
@@ -62,13 +70,14 @@ class ImpactResult:
     def interpolate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """u, v, a at times ``t`` [s] inside [0, t[-1]]: cubic Hermite for u and v
         (using v and -a as slopes), linear for a."""
-        from scipy.interpolate import CubicHermiteSpline
-
         t = np.asarray(t, dtype=float)
         if np.any((t < self.t[0]) | (t > self.t[-1])):
             raise LabqcError(f"interpolation times must lie in [0, {self.t[-1]:.6g}] s")
-        u = CubicHermiteSpline(self.t, self.u, self.v)(t)
-        v = CubicHermiteSpline(self.t, self.v, -self.a)(t)
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        h = self.t[i + 1] - self.t[i]
+        s = (t - self.t[i]) / h
+        u = _hermite(s, h, self.u[i], self.u[i + 1], self.v[i], self.v[i + 1])
+        v = _hermite(s, h, self.v[i], self.v[i + 1], -self.a[i], -self.a[i + 1])
         a = np.interp(t, self.t, self.a)
         return u, v, a
 
