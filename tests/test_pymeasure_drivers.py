@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drivers.errors import DeviceCommandError, ProtocolError
+from drivers.errors import DeviceCommandError, DriverError, ProtocolError
 from drivers.frameworks.adapters import AdapterPort, as_port
 from drivers.launcher import Launcher
 from drivers.optoncdt.codec import encode_blocks
@@ -222,6 +222,25 @@ def test_launcher_no_reply_times_out():
     with expected_protocol(LauncherInstrument, [(b"ARM\n", b"")], reply_timeout=0.2) as ln:
         with pytest.raises(ProtocolError, match="did not answer 'ARM' within 0.2 s"):
             ln.arm()
+
+
+@needs_pymeasure
+def test_what_the_adapter_argument_takes():
+    import serial
+
+    import drivers.sim  # noqa: F401
+
+    conn = serial.serial_for_url(f"sim://launcher?{FAST}&id=pm-arg", timeout=0.01)
+    with LauncherInstrument(conn) as ln:  # an open pyserial port
+        assert isinstance(ln.adapter, SerialAdapter) and ln.adapter.connection is conn
+        assert ln.pulse_ms == 50
+    assert not conn.is_open
+    with pytest.raises(DriverError, match=r"cannot open the port 'sim://laser\?v=99'.*v='99' "
+                                          r"outside the allowed range"):
+        ILD1420Instrument("sim://laser?v=99")
+    with pytest.raises(DriverError, match="adapter must be a PyMeasure adapter, a pyserial "
+                                          "port, or a device path / pyserial URL; got int"):
+        LauncherInstrument(42)
 
 
 @needs_pymeasure
