@@ -11,7 +11,7 @@ pyplot, so the report leaves no global state behind.
 
 from __future__ import annotations
 
-import textwrap
+import re
 from dataclasses import dataclass
 
 __all__ = ["Document", "PAGE_SIZE_IN", "MIN_FONT_PT", "COLORS"]
@@ -23,8 +23,35 @@ _MARGIN_TOP = 0.55
 _MARGIN_BOTTOM = 0.6
 COLORS = {"pass": "#1b7f3b", "fail": "#c0261a", "incomplete": "#b26a00", "grey": "#555555",
           "shade": "#eef1f5", "bad_cell": "#fbe3e1", "ok_cell": "#e5f4e9"}
-_CHAR_W = 0.52  # mean glyph width of DejaVu Sans in em (for wrapping and truncation)
-_MONO = 0.61 / _CHAR_W  # DejaVu Sans Mono glyphs are 0.602 em wide
+_NUMBER = re.compile(r"^[<>≤≥~]?\s*[+−-]?\d[\d,]*(\.\d+)?(e[+−-]?\d+)?(\s*(±|…)\s*[+−-]?\d[\d.]*)?"
+                     r"(\s*%)?$")
+
+
+def _numeric(cell: str) -> bool:
+    """A table cell that is a number (right-aligned)."""
+    return bool(_NUMBER.match(str(cell).strip()))
+
+
+_ADVANCE: dict[tuple[str, str, str], float] = {}
+
+
+def text_width(s: str, size: float, family: str | None = None, weight: str = "normal") -> float:
+    """Width [in] of ``s`` at ``size`` pt: the sum of the glyphs' advances (no hinting, no
+    kerning; DejaVu kerning only narrows) - what wrapping, clipping and column widths use."""
+    fam = family or "sans-serif"
+    total = 0.0
+    for ch in str(s):
+        key = (ch, fam, weight)
+        w = _ADVANCE.get(key)
+        if w is None:
+            from matplotlib.font_manager import FontProperties
+            from matplotlib.textpath import TextToPath
+
+            prop = FontProperties(family=fam, weight=weight, size=100.0)
+            w = TextToPath().get_text_width_height_descent(ch, prop, ismath=False)[0] / 100.0
+            _ADVANCE[key] = w
+        total += w
+    return total * size / 72.0
 
 
 @dataclass
@@ -97,19 +124,41 @@ class Document:
 
     # ------------------------------------------------------------------ text
     @staticmethod
-    def wrap(s: str, width_in: float, size: float) -> list[str]:
-        n = max(10, int(width_in * 72.0 / (size * _CHAR_W)))
+    def wrap(s: str, width_in: float, size: float, family: str | None = None,
+             weight: str = "normal") -> list[str]:
+        """Greedy word wrap of ``s`` into lines at most ``width_in`` wide (measured)."""
         out: list[str] = []
         for para in str(s).split("\n"):
-            out.extend(textwrap.wrap(para, n, break_long_words=True,
-                                     break_on_hyphens=False) or [""])
+            words = para.split(" ")
+            line = ""
+            for w in words:
+                cand = w if not line else f"{line} {w}"
+                if text_width(cand, size, family, weight) <= width_in:
+                    line = cand
+                    continue
+                if line:
+                    out.append(line)
+                while text_width(w, size, family, weight) > width_in and len(w) > 1:
+                    k = len(w)
+                    while k > 1 and text_width(w[:k], size, family, weight) > width_in:
+                        k -= 1
+                    out.append(w[:k])
+                    w = w[k:]
+                line = w
+            out.append(line)
         return out
 
     @staticmethod
-    def clip(s: str, width_in: float, size: float) -> str:
-        n = max(3, int(width_in * 72.0 / (size * _CHAR_W)))
+    def clip(s: str, width_in: float, size: float, family: str | None = None,
+             weight: str = "normal") -> str:
+        """``s``, shortened with "…" to fit ``width_in`` inches (measured)."""
         s = str(s)
-        return s if len(s) <= n else s[: n - 1] + "…"
+        if text_width(s, size, family, weight) <= width_in:
+            return s
+        k = len(s)
+        while k > 1 and text_width(s[:k] + "…", size, family, weight) > width_in:
+            k -= 1
+        return s[:k] + "…"
 
     def heading(self, s: str, size: float = 11) -> None:
         self.ensure(0.6)
@@ -121,7 +170,7 @@ class Document:
              weight: str = "normal", family: str | None = None, bullet: str = "") -> None:
         """A wrapped paragraph (continues on the next page when needed)."""
         width = self.width - indent - (0.18 if bullet else 0.0)
-        lines = self.wrap(s, width, size * (_MONO if family == "monospace" else 1.0))
+        lines = self.wrap(s, width, size, family, weight)
         step = size / 72.0 * 1.35
         for k, line in enumerate(lines):
             self.ensure(step)
@@ -143,6 +192,7 @@ class Document:
         step = size / 72.0 * 1.35
         for key, value in items:
             lines = self.wrap(value, self.width - key_width, size)
+            key = self.clip(key, key_width - 0.08, size)
             self.ensure(step * len(lines))
             for k, line in enumerate(lines):
                 self.cur.y += step
@@ -152,45 +202,83 @@ class Document:
         self.cur.y += step * 0.3
 
     # ------------------------------------------------------------------ tables
-    def table(self, header: list[str], rows: list[list[str]], widths: list[float],
-              size: float = 8, cell_colors: list[list[str | None]] | None = None,
-              align: list[str] | None = None, family: str | None = None) -> None:
+    def column_widths(self, header: list[str], rows: list[list[str]], size: float = 8,
+                      family: str | None = None, max_width: float | None = None
+                      ) -> list[float]:
+        """Widths [in] that fit every cell and header line (+ padding), scaled down to
+        ``max_width`` (default: the page width) if needed, wide columns first."""
+        pad = 0.14
+        need = []
+        for j, h in enumerate(header):
+            w = max((text_width(line, size, family, "bold") for line in str(h).split("\n")),
+                    default=0.0)
+            for r in rows:
+                if j < len(r):
+                    w = max(w, text_width(r[j], size, family))
+            need.append(w + pad)
+        limit = max_width or self.width
+        total = sum(need)
+        if total > limit:  # shrink the columns wider than the fair share, not the narrow ones
+            fair = limit / len(need)
+            wide = [w for w in need if w > fair]
+            excess = total - limit
+            cut = excess / max(sum(w - fair for w in wide), 1e-9)
+            need = [w - cut * (w - fair) if w > fair else w for w in need]
+        return need
+
+    def table(self, header: list[str], rows: list[list[str]],
+              widths: list[float] | None = None, size: float = 8,
+              cell_colors: list[list[str | None]] | None = None,
+              align: list[str] | None = None, family: str | None = None,
+              bold_rows: set[int] | None = None) -> None:
         """A table; rows that do not fit continue on the next page under a repeated header.
 
-        ``widths`` are column widths [in] (scaled to the page width if they exceed it);
-        ``cell_colors`` optional background per cell; ``align`` per column ("l" or "r").
+        ``widths`` are column widths [in] (default: fitted to the content; scaled to the page
+        width if they exceed it); a header cell may have two lines ("u_max\n[mm]");
+        ``cell_colors`` optional background per cell; ``align`` per column ("l" or "r",
+        default: "r" for columns of numbers); cells are shortened with "…" to their column.
         """
         from matplotlib.patches import Rectangle
 
+        if widths is None:
+            widths = self.column_widths(header, rows, size, family)
         total = sum(widths)
         if total > self.width:
             widths = [w * self.width / total for w in widths]
-        align = align or ["l"] * len(widths)
+        if align is None:
+            align = ["r" if rows and all(_numeric(r[j]) for r in rows if j < len(r) and r[j]
+                                         not in ("", "–", "n/a")) and any(
+                _numeric(r[j]) for r in rows if j < len(r)) else "l"
+                for j in range(len(widths))]
         xs = [_MARGIN_X]
         for w in widths[:-1]:
             xs.append(xs[-1] + w)
         row_h = size / 72.0 * 1.55
-        pad = 0.04
+        pad = 0.05
+        n_head = max(len(str(h).split("\n")) for h in header)
 
-        def put_row(cells, bold=False, colors=None):
-            self.cur.y += row_h
-            top = self.cur.y - row_h
+        def put_row(cells, bold=False, colors=None, lines=1):
+            h = row_h * (1 + 0.8 * (lines - 1))
+            self.cur.y += h
             for j, (cell, x, w) in enumerate(zip(cells, xs, widths, strict=False)):
-                col = (colors or [None] * len(cells))[j] if colors else None
+                col = colors[j] if colors and j < len(colors) else None
                 if col:
                     self.fig.patches.append(Rectangle(
                         (x / PAGE_SIZE_IN[0], self._fy(self.cur.y)), w / PAGE_SIZE_IN[0],
-                        row_h / PAGE_SIZE_IN[1], transform=self.fig.transFigure,
+                        h / PAGE_SIZE_IN[1], transform=self.fig.transFigure,
                         facecolor=col, edgecolor="none", zorder=0))
-                txt = self.clip(cell, w - 2 * pad, size * (_MONO if family else 1.0))
-                kw = {"family": family} if family else {}
-                if align[j] == "r":
-                    self._put(x + w - pad, self.cur.y - row_h * 0.28, txt, size=size, ha="right",
-                              weight="bold" if bold else "normal", **kw)
-                else:
-                    self._put(x + pad, self.cur.y - row_h * 0.28, txt, size=size,
-                              weight="bold" if bold else "normal", **kw)
-            return top
+                parts = str(cell).split("\n") if lines > 1 else [str(cell)]
+                for m, part in enumerate(parts):
+                    y = self.cur.y - row_h * 0.28 - row_h * 0.8 * (len(parts) - 1 - m)
+                    txt = self.clip(part, w - 2 * pad, size, family,
+                                    "bold" if bold else "normal")
+                    kw = {"family": family} if family else {}
+                    if align[j] == "r":
+                        self._put(x + w - pad, y, txt, size=size, ha="right",
+                                  weight="bold" if bold else "normal", **kw)
+                    else:
+                        self._put(x + pad, y, txt, size=size,
+                                  weight="bold" if bold else "normal", **kw)
 
         def rule(y_in, lw=0.8):
             from matplotlib.lines import Line2D
@@ -200,9 +288,9 @@ class Document:
                                          transform=self.fig.transFigure))
 
         def start():
-            self.ensure(row_h * 3)
+            self.ensure(row_h * (3 + n_head))
             rule(self.cur.y)
-            put_row(header, bold=True)
+            put_row(header, bold=True, lines=n_head)
             rule(self.cur.y + 0.02, lw=0.6)
 
         start()
@@ -216,7 +304,7 @@ class Document:
                 colors = [COLORS["shade"]] * len(r)
             elif colors is not None and k % 2 == 1:
                 colors = [c or COLORS["shade"] for c in colors]
-            put_row(r, colors=colors)
+            put_row(r, colors=colors, bold=bool(bold_rows and k in bold_rows))
         rule(self.cur.y + 0.03)
         self.cur.y += 0.15
 
@@ -224,8 +312,10 @@ class Document:
     def axes(self, height: float, n: int = 1, gap: float = 0.35, left: float = 0.75,
              right: float = 0.15, sharex: bool = False, bottom: float = 0.45):
         """``n`` stacked axes filling ``height`` inches (moved to a new page if needed), with
-        ``bottom`` inches below for the tick and axis labels."""
-        self.ensure(height + bottom)
+        ``bottom`` inches below for the tick and axis labels (and a little space above for
+        the top tick label)."""
+        self.ensure(height + bottom + 0.12)
+        self.cur.y += 0.12
         out = []
         h = (height - gap * (n - 1)) / n
         W, H = PAGE_SIZE_IN
@@ -242,8 +332,9 @@ class Document:
 
     def axes_grid(self, height: float, ncols: int, gap: float = 0.7, left: float = 0.6,
                   right: float = 0.1):
-        """``ncols`` axes side by side."""
-        self.ensure(height + 0.1)
+        """``ncols`` axes side by side (a little space above for the top tick label)."""
+        self.ensure(height + 0.22)
+        self.cur.y += 0.12
         W, H = PAGE_SIZE_IN
         w = (self.width - left - right - gap * (ncols - 1)) / ncols
         out = []
@@ -255,6 +346,17 @@ class Document:
             out.append(ax)
         self.cur.y += height + 0.1
         return out
+
+    def legend(self, handles: list, ncol: int, size: float = 8) -> None:
+        """A legend of ``handles`` in a strip at the cursor, ``ncol`` entries per row."""
+        rows = -(-len(handles) // ncol)
+        h = rows * size / 72.0 * 1.6 + 0.06
+        self.ensure(h)
+        self.fig.legend(handles=handles, loc="upper left", ncol=ncol, fontsize=size,
+                        frameon=False, bbox_to_anchor=(_MARGIN_X / PAGE_SIZE_IN[0],
+                                                       self._fy(self.cur.y)),
+                        borderaxespad=0.0, borderpad=0.0, handlelength=2.2, columnspacing=1.6)
+        self.cur.y += h
 
     def box(self, height: float, color: str, text: str, size: float = 26) -> None:
         """A coloured box with a big centred word (the verdict)."""

@@ -20,7 +20,10 @@ from labqc.materials.registry import model_info
 from labqc.qc.spec import MEASURED_QUANTITIES, model_parameters
 from labqc.report.control import control_pages as _control_pages
 from labqc.report.layout import COLORS, Document
-from labqc.report.words import _LABEL, MAIN_QUANTITIES, _disp_unit, _u  # noqa: F401
+from labqc.report.conditions import NOT_STATED, condition_rows
+from labqc.report.specimen import SHOWN, specimen_page
+from labqc.report.numbers import band_text, cv_percent, decimals, fixed
+from labqc.report.words import _LABEL, MAIN_QUANTITIES, WORDS, _disp_unit, _u  # noqa: F401
 from labqc.library import load_library
 
 __all__ = ["build_document", "MAIN_QUANTITIES"]
@@ -93,9 +96,12 @@ def _val(v, unit: str, digits: int = 4) -> str:
     return f"{v * f:.{digits}g}"
 
 
-def _head(q: str, unit: str) -> str:
+def _head(q: str, unit: str, lines: int = 2) -> str:
+    """Column header: the label, then its display unit (on a second line by default)."""
     du = _disp_unit(unit)
-    return f"{_LABEL.get(q, q)} [{du}]" if du != "–" else _LABEL.get(q, q)
+    if du == "–":
+        return _LABEL.get(q, q)
+    return f"{_LABEL.get(q, q)}{chr(10) if lines == 2 else ' '}[{du}]"
 
 
 def _short(h: str | None, n: int = 16) -> str:
@@ -254,7 +260,13 @@ def _rig_page(doc: Document, r: LotResult) -> None:
                                  f"{r.spec.sampling.min_impacts_per_specimen} valid)",
          ", ".join(f"{s.id}: {s.n_valid}/{len(s.impacts)}" for s in r.specimens), "valid/files"],
     ]
-    doc.table(["quantity", "spec", "this lot", "rule"], rows, [1.6, 1.6, 2.2, 1.5])
+    rows += [[label, spec_v, lot_v, "lot.toml [conditions]" if lot_v != NOT_STATED else ""]
+             for label, spec_v, lot_v in condition_rows(c, r.lot.manifest if r.lot else {})]
+    doc.table(["quantity", "spec", "this lot", "rule"], rows, [1.75, 1.7, 2.0, 1.5])
+    doc.text("Standard, conditioning and density come from the spec's [conditions] "
+             "(standard, conditioning_temperature_C, conditioning_humidity_percent, "
+             "conditioning_time_h, density_kg_m3) and the lot's lot.toml [conditions] (same "
+             "keys); 'not stated' when neither gives them.", size=8, color=COLORS["grey"])
     doc.heading("Analysis")
     st = r.provenance.get("analysis_settings", {})
     first = next((i for i in r.impacts if i.kinematics is not None), None)
@@ -302,42 +314,55 @@ def _rig_page(doc: Document, r: LotResult) -> None:
 
 def _summary_page(doc: Document, r: LotResult) -> None:
     doc.new_page("Lot summary")
-    qs = _quantities(r)
+    qs = [q for q in _quantities(r) if any(
+        math.isfinite(st.mean) for s in r.specimens if (st := s.stats.get(q)) and st.n)]
     bands = {b.quantity: b for b in r.spec.measured}
-    doc.heading("Specimens (mean ± s over the valid impacts)")
+    dec = {q: _decimals_of(r, q) for q in qs}
+    doc.heading("Specimens (mean ± SD over each specimen's valid impacts)")
     for k in range(0, len(r.specimens), 5):
         chunk = r.specimens[k:k + 5]
-        header = ["quantity", "band"] + [s.id for s in chunk]
+        header = ["quantity", "spec"] + [s.id for s in chunk]
         rows = [["status", ""] + [s.status.upper() for s in chunk],
                 ["valid impacts", ""] + [f"{s.n_valid} of {len(s.impacts)}" for s in chunk]]
         colors: list[list[str | None]] = [
             [None, None] + [COLORS["ok_cell"] if s.status == "pass" else COLORS["bad_cell"]
                             for s in chunk], [None] * (2 + len(chunk))]
         for q in qs:
-            b = bands.get(q)
-            row = [f"{_LABEL.get(q, q)} [{_disp_unit(_u(q))}]", _band(b)]
+            b, u = bands.get(q), _u(q)
+            row = [_head(q, u, 1), _band_d(b, dec[q])]
             col: list[str | None] = [None, None]
             for s in chunk:
                 st = s.stats.get(q)
-                row.append(_mean_s(st, _u(q)) if st else "n/a")
+                row.append(_mean_sd(st, u, dec[q]) if st else "n/a")
                 failed = any(c.quantity == q and not c.passed for c in s.checks)
                 col.append(COLORS["bad_cell"] if failed else None)
             rows.append(row)
             colors.append(col)
-        wq = (doc.width - 2.9) / max(len(chunk), 1)
-        doc.table(header, rows, [1.35, 1.55] + [wq] * len(chunk), cell_colors=colors)
-    doc.heading("Lot statistics (over the specimen values)")
-    rows = []
+        w = doc.column_widths(header, rows)
+        wq = max(w[2:])
+        doc.table(header, rows, w[:2] + [wq] * len(chunk), cell_colors=colors,
+                  align=["l", "l"] + ["r"] * len(chunk))
+    doc.heading("Lot statistics (over the specimen means)")
+    rows, colors = [], []
     for q in qs:
         st = r.lot_stats.get(q)
         if st is None:
             continue
-        b = bands.get(q)
-        rows.append([_head(q, _u(q)), str(st.n), _val(st.mean, _u(q)), _val(st.s, _u(q), 3),
-                     _val(st.range, _u(q), 3), _val(st.min, _u(q)), _val(st.max, _u(q)),
-                     _band(b), b.applies_to if b else ""])
-    doc.table(["quantity", "n", "mean", "s", "range", "min", "max", "band", "applies to"],
-              rows, [1.2, 0.3, 0.7, 0.7, 0.7, 0.7, 0.7, 1.3, 0.67])
+        b, u, d = bands.get(q), _u(q), dec[q]
+        lo, hi = band_text(b.min if b else None, b.max if b else None, u, d)
+        failed = any(c.quantity == q and not c.passed for c in r.checks)
+        rows.append([f"{WORDS.get(q, q)}, {_head(q, u, 1)}", str(st.n), fixed(st.mean, u, d),
+                     fixed(st.s, u, d), cv_percent(st.mean, st.s), fixed(st.min, u, d),
+                     fixed(st.max, u, d), lo, hi, b.applies_to if b else "–"])
+        colors.append([None] * 7 + ([COLORS["bad_cell"] if failed else COLORS["ok_cell"]] * 2
+                                    if b else [None, None]) + [None])
+    doc.table(["quantity [unit]", "n", "mean", "SD", "CV\n[%]", "min", "max", "spec\nmin",
+               "spec\nmax", "applies\nto"], rows, cell_colors=colors,
+              align=["l"] + ["r"] * 8 + ["l"])
+    doc.text("n: specimens; SD: sample standard deviation of the specimen means; CV = SD/mean; "
+             "a band that applies to 'specimen' is checked on each specimen's mean, 'impact' on "
+             "every impact, 'lot' on the lot mean. Green/red: every check of that band passed/"
+             "one failed.", size=8, color=COLORS["grey"])
     lot_checks = [c for c in r.checks if c.applies_to == "lot"]
     if lot_checks:
         doc.heading("Lot-level checks", size=10)
@@ -346,19 +371,43 @@ def _summary_page(doc: Document, r: LotResult) -> None:
                      color=COLORS["pass"] if c.passed else COLORS["fail"])
     doc.heading("Trace files")
     rows, colors = [], []
-    shown = ("V", "u_max", "t_u", "restitution", "peak_g", "energy_return")
+    shown = [q for q in ("V", "u_max", "t_u", "restitution", "peak_g", "energy_return",
+                         "force_max") if q in dec or q == "V"]
+    dec.setdefault("V", _decimals_of(r, "V"))
     for i in r.impacts:
-        vals = [_val(i.values.get(q), _u(q)) if i.values else "–" for q in shown]
+        vals = [fixed(i.values.get(q), _u(q), dec[q]) if i.values else "–" for q in shown]
         rows.append([i.file, i.specimen, i.status] + vals)
-        colors.append([None, None, None if i.valid else COLORS["bad_cell"]] + [None] * 6)
+        colors.append([None, None, None if i.valid else COLORS["bad_cell"]] + [None] * len(shown))
     doc.table(["file", "specimen", "status"] + [_head(q, _u(q)) for q in shown], rows,
-              [1.2, 0.7, 1.0, 0.65, 0.8, 0.7, 0.55, 0.6, 0.77], cell_colors=colors)
+              cell_colors=colors, align=["l", "l", "l"] + ["r"] * len(shown))
     bad = [i for i in r.impacts if not i.valid]
     if bad:
         doc.heading("Not analysable or excluded", size=10)
         for i in bad:
             doc.text(f"{i.file} (specimen {i.specimen}): {i.status}: {i.reason}", size=8.5,
                      bullet="•", color=COLORS["fail"])
+
+
+def _decimals_of(r: LotResult, q: str) -> int:
+    """One number of decimals for quantity ``q`` in every table of the report."""
+    vals = [i.values.get(q) for i in r.impacts if i.values]
+    return decimals(vals or [st.mean for s in r.specimens if (st := s.stats.get(q))], _u(q))
+
+
+def _mean_sd(st, unit: str, d: int) -> str:
+    if st.n == 0 or not math.isfinite(st.mean):
+        return "n/a"
+    if st.n == 1 or not math.isfinite(st.s):
+        return fixed(st.mean, unit, d)
+    return f"{fixed(st.mean, unit, d)} ± {fixed(st.s, unit, d)}"
+
+
+def _band_d(b, d: int) -> str:
+    if b is None:
+        return "–"
+    lo, hi = band_text(b.min, b.max, b.unit, d)
+    return f"{lo} … {hi}" if b.min is not None and b.max is not None else (
+        f"≥ {lo}" if b.min is not None else f"≤ {hi}")
 
 
 def _mean_s(st, unit: str) -> str:
@@ -379,85 +428,6 @@ def _band(b) -> str:
 
 
 # ------------------------------------------------------------------------------ specimen
-
-
-def _specimen_page(doc: Document, r: LotResult, s: SpecimenResult) -> None:
-    doc.new_page(f"Specimen {s.id}: {_verdict_word(s.status)}")
-    rows = []
-    shown = ("V", "u_max", "t_u", "a_max", "v_final", "restitution", "energy_return")
-    for i in s.impacts:
-        if i.values:
-            rows.append([i.file, i.status] + [_val(i.values.get(q), _u(q)) for q in shown])
-        else:
-            rows.append([i.file, i.status] + ["–"] * 7)
-    for label, attr in (("mean", "mean"), ("s", "s"), ("range", "range")):
-        rows.append([label, ""] + [_val(getattr(s.stats[q], attr), _u(q), 4 if attr == "mean"
-                                        else 3) for q in shown])
-    doc.table(["impact", "status"] + [_head(q, _u(q)) for q in shown], rows,
-              [0.85, 0.8, 0.55, 0.85, 0.65, 0.9, 0.85, 0.55, 1.0])
-    for c in s.checks:
-        doc.text(("✓ " if c.passed else "✗ ") + c.message, size=8.5,
-                 color=COLORS["pass"] if c.passed else COLORS["fail"])
-    for reason in s.reasons:
-        if not any(reason == c.message for c in s.checks):
-            doc.text("✗ " + reason, size=8.5, color=COLORS["fail"] if s.status == "fail"
-                     else COLORS["incomplete"])
-    valid = [i for i in s.impacts if i.kinematics is not None]
-    if not valid:
-        doc.text("No trace of this specimen could be analysed: no curves to show.", size=9)
-        return
-    overlays = {o["label"]: o for o in s.overlays}
-    ident = bool(overlays)
-    doc.space(0.1)
-    h = max(min(doc.remaining() - 0.55, 6.6), 4.0)
-    axes = doc.axes(h, n=4, gap=0.3, sharex=True)
-    for k, i in enumerate(valid):
-        col = _CYCLE[k % len(_CYCLE)]
-        kin = i.kinematics
-        m = (kin.t >= 0) & (kin.t <= kin.t_contact * 1.05)
-        t_ms = 1e3 * kin.t[m]
-        axes[0].plot(t_ms, 1e3 * kin.u[m], color=col, lw=1.2, label=i.file)
-        axes[1].plot(t_ms, kin.v[m], color=col, lw=1.2)
-        axes[2].plot(t_ms, kin.a[m], color=col, lw=1.2)
-        o = overlays.get(i.file)
-        if o is not None and "sim_t" in o:
-            ms = o["sim_t"] <= kin.t_contact * 1.05
-            st = 1e3 * o["sim_t"][ms]
-            axes[0].plot(st, 1e3 * o["sim_u"][ms], color=col, lw=1.0, ls="--")
-            axes[1].plot(st, o["sim_v"][ms], color=col, lw=1.0, ls="--")
-            axes[2].plot(st, o["sim_a"][ms], color=col, lw=1.0, ls="--")
-            axes[3].plot(1e3 * o["residual_t"], 1e6 * o["residual_u"], ".", ms=2.5, color=col)
-        elif i.trace is not None:
-            tr = i.trace
-            tt = np.asarray(tr.t) - kin.t_onset
-            ok = np.asarray(tr.valid) & (tt >= kin.t[0]) & (tt <= kin.t[-1]) & (tt >= 0) & (
-                tt <= kin.t_contact)
-            res = (np.asarray(tr.x)[ok] - kin.surface_position) - np.interp(tt[ok], kin.t, kin.u)
-            axes[3].plot(1e3 * tt[ok], 1e6 * res, ".", ms=2.5, color=col)
-    axes[0].set_ylabel("u [mm]", fontsize=9)
-    axes[1].set_ylabel("v = du/dt [m/s]", fontsize=9)
-    axes[2].set_ylabel("a [m/s²]", fontsize=9)
-    axes[3].set_ylabel("u_meas − u_sim [µm]" if ident else "raw − smoothed [µm]", fontsize=9)
-    axes[3].axhline(0.0, color="k", lw=0.6)
-    axes[3].set_xlabel("time from contact onset [ms]", fontsize=9)
-    for ax in axes[:3]:
-        ax.tick_params(labelbottom=False)
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], color=_CYCLE[k % len(_CYCLE)], lw=1.2, label=i.file)
-               for k, i in enumerate(valid)]
-    handles.append(Line2D([], [], color="k", lw=1.2, label="measured (smoothed)"))
-    if ident:
-        handles.append(Line2D([], [], color="k", lw=1.0, ls="--",
-                              label=f"re-simulated ({s.identification.model}, identified)"))
-    axes[1].legend(handles=handles, fontsize=8, loc="upper right", ncol=1, frameon=True,
-                   framealpha=0.9)
-    if not ident:
-        msg = ("no re-simulation: the spec checks measured quantities only"
-               if s.identification_status == "not asked" else
-               f"no re-simulation: identification {s.identification_status} "
-               f"{s.identification_reason}")
-        axes[3].set_title(doc.clip(msg, doc.width - 1.0, 8), fontsize=8, loc="left")
 
 
 # ------------------------------------------------------------------------------ master curves
@@ -545,38 +515,53 @@ def _parameter_page(doc: Document, r: LotResult) -> None:
     names = ispec.parameter_names
     units = model_parameters(ispec.model)
     bands = {b.quantity: b for b in ispec.bands}
+    words = _parameter_words(ispec.model)
+    dec = {p: decimals([s.identification.parameters.get(p) for s in r.specimens
+                        if s.identification is not None], units[p]) for p in names}
+    doc.text("Parameters: " + "; ".join(f"{words[p]}" for p in names) + ". Standard "
+             "uncertainty and 95 % interval from the identification's covariance (the interval "
+             "respects the parameter's bounds).", size=8.5)
     rows, colors = [], []
     for s in r.specimens:
         idn = s.identification
         if idn is None:
             rows.append([s.id, "–", s.identification_status, doc.clip(
-                s.identification_reason, 3.5, 8), "", "", ""])
-            colors.append([None, None, COLORS["bad_cell"], None, None, None, None])
+                s.identification_reason, 3.5, 8), "", "", "", ""])
+            colors.append([None, None, COLORS["bad_cell"]] + [None] * 5)
             continue
         failed = {c.quantity for c in s.checks if not c.passed}
         for k, p in enumerate(names):
-            u = units[p]
+            u, d = units[p], dec[p]
             lo, hi = idn.intervals.get(p, (math.nan, math.nan))
             b = bands.get(p)
+            blo, bhi = band_text(b.min if b else None, b.max if b else None, u, d)
             status = ("FAIL" if p in failed else "pass") if b else "–"
-            rows.append([s.id if k == 0 else "", p, _fmt(idn.parameters[p], u, 5),
-                         _fmt(idn.confidence.get(p), u, 2), f"{_fmt(lo, u)} … {_fmt(hi, u)}",
-                         _band(b), status])
-            colors.append([None] * 6 + [None if not b else COLORS["bad_cell"] if p in failed
+            val = idn.parameters[p]
+            sd = idn.confidence.get(p)
+            rel = (f" ({100 * sd / abs(val):.2g} %)" if sd is not None and val and
+                   math.isfinite(sd) else "")
+            rows.append([s.id if k == 0 else "", _param_head(p, u, ispec.model),
+                         fixed(val, u, d), fixed(sd, u, d + 1) + rel,
+                         f"{fixed(lo, u, d)} … {fixed(hi, u, d)}", blo, bhi, status])
+            colors.append([None] * 7 + [None if not b else COLORS["bad_cell"] if p in failed
                                         else COLORS["ok_cell"]])
-    doc.table(["specimen", "parameter", "value", "std. unc.", "95 % interval", "band", "check"],
-              rows, [0.8, 0.8, 1.0, 0.85, 1.75, 1.3, 0.5], cell_colors=colors)
-    doc.heading("Lot statistics of the parameters")
+    doc.table(["specimen", "parameter [unit]", "value", "std. uncertainty", "95 % interval",
+               "spec\nmin", "spec\nmax", "check"], rows, cell_colors=colors,
+              align=["l", "l", "r", "r", "r", "r", "r", "l"])
+    doc.heading("Lot statistics of the parameters (over the identified specimens)")
     rows = []
     for p in names:
         st = r.lot_stats.get(p)
         if st is None:
             continue
-        u = units[p]
-        rows.append([p, str(st.n), _fmt(st.mean, u, 5), _fmt(st.s, u, 3), _fmt(st.range, u, 3),
-                     _band(bands.get(p))])
-    doc.table(["parameter", "n", "mean", "s", "range", "band"], rows,
-              [1.0, 0.4, 1.2, 1.1, 1.1, 1.6])
+        u, d = units[p], dec[p]
+        b = bands.get(p)
+        blo, bhi = band_text(b.min if b else None, b.max if b else None, u, d)
+        rows.append([_param_head(p, u, ispec.model), str(st.n), fixed(st.mean, u, d),
+                     fixed(st.s, u, d), cv_percent(st.mean, st.s), fixed(st.min, u, d),
+                     fixed(st.max, u, d), blo, bhi])
+    doc.table(["parameter [unit]", "n", "mean", "SD", "CV\n[%]", "min", "max", "spec\nmin",
+               "spec\nmax"], rows, align=["l"] + ["r"] * 8)
     doc.heading("Verification by re-simulation (worst impact of each specimen)")
     rows, colors = [], []
     for s in r.specimens:
@@ -604,11 +589,36 @@ def _parameter_page(doc: Document, r: LotResult) -> None:
                  f"{100 * th.err_v_final:g} %, |err a_max| ≤ {100 * th.err_a_max:g} % "
                  "(simulated/measured − 1; nrmse_u: RMS of u_sim − u_meas over the contact / "
                  "u_max).", size=8, color=COLORS["grey"])
+    doc.heading("Fit quality and what the impacts determine", size=10)
+    doc.text("χ² is the weighted misfit of the identification (χ²/degrees of freedom near 1: "
+             "the model explains the impacts to their measurement uncertainty). The impacts "
+             "determine some combinations of parameters better than each parameter alone; "
+             "each is given with its relative standard uncertainty.", size=8,
+             color=COLORS["grey"])
     for s in r.specimens:
         idn = s.identification
         if idn is not None:
-            doc.text(f"{s.id}: method {idn.method}, χ² = {idn.chi2:.3g} for {idn.dof} degrees of "
-                     f"freedom; {idn.identifiability['text']}", size=8)
+            text = idn.identifiability.get("text", "")
+            text = text.replace("determined: ", "determined combinations: ", 1)
+            doc.text(f"{s.id}: {idn.method} identification, χ² = {idn.chi2:.3g} for {idn.dof} "
+                     f"degrees of freedom (χ²/dof = {idn.chi2 / max(idn.dof, 1):.2g}); {text}",
+                     size=8)
+
+
+def _parameter_words(model: str) -> dict[str, str]:
+    """``{"E_inf": "E_inf = final (equilibrium) modulus", ...}`` from the model registry."""
+    out = {}
+    for prm in model_info(model).params:
+        sym = f" {prm.symbol}" if prm.symbol else ""
+        out[prm.name] = f"{prm.name}{sym} = {prm.doc}" if prm.doc else prm.name
+    return out
+
+
+def _param_head(p: str, unit: str, model: str) -> str:
+    sym = next((prm.symbol for prm in model_info(model).params if prm.name == p), "")
+    du = _disp_unit(unit)
+    name = f"{p} ({sym})" if sym else p
+    return f"{name} [{du}]" if du != "–" else name
 
 
 # ------------------------------------------------------------------------------ provenance
@@ -655,8 +665,9 @@ def build_document(r: LotResult) -> Document:
     _cover(doc, r)
     _rig_page(doc, r)
     _summary_page(doc, r)
+    dec = {q: _decimals_of(r, q) for q in set(_quantities(r)) | set(SHOWN)}
     for s in r.specimens:
-        _specimen_page(doc, r, s)
+        specimen_page(doc, r, s, dec)
     _master_curve_page(doc, r)
     _parameter_page(doc, r)
     _control_pages(doc, r)
