@@ -126,7 +126,7 @@ def test_report_is_written_atomically(failing_lot, tmp_path, monkeypatch):
     def boom(_r):
         raise RuntimeError("drawing failed")
 
-    monkeypatch.setattr(pages, "build_document", boom)
+    monkeypatch.setattr(pages, "sections", boom)
     with pytest.raises(RuntimeError):
         write_report(failing_lot, target)
     assert target.read_bytes() == before, "a failed write changed the existing report"

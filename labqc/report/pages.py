@@ -654,22 +654,40 @@ def _provenance_page(doc: Document, r: LotResult) -> None:
 # ------------------------------------------------------------------------------ document
 
 
-def build_document(r: LotResult) -> Document:
-    """All pages of the report of ``r``."""
+def new_document(r: LotResult) -> Document:
+    """An empty report document with the lot's header and footer."""
     from labqc import __version__
 
-    doc = Document(header=f"{r.spec.name} ({r.spec.code}) · lot {r.lot_id} · "
-                          f"verdict {_verdict_word(r.verdict)}",
-                   footer=f"labqc {__version__} lot QC report · generated "
-                          f"{r.created_utc.replace('T', ' ').replace('Z', ' UTC')}")
-    _cover(doc, r)
-    _rig_page(doc, r)
-    _summary_page(doc, r)
+    return Document(header=f"{r.spec.name} ({r.spec.code}) · lot {r.lot_id} · "
+                           f"verdict {_verdict_word(r.verdict)}",
+                    footer=f"labqc {__version__} lot QC report · generated "
+                           f"{r.created_utc.replace('T', ' ').replace('Z', ' UTC')}")
+
+
+def sections(r: LotResult) -> list[tuple[str, float, Any]]:
+    """The report's sections in order: ``[(name, relative cost, draw(doc)), ...]``.
+
+    Each section starts on a new page, so consecutive sections can be drawn into separate
+    documents (in parallel) and the pages joined; the cost estimates balance that split.
+    """
     dec = {q: _decimals_of(r, q) for q in set(_quantities(r)) | set(SHOWN)}
+    n_imp, n_spec = len(r.impacts), len(r.specimens)
+    out: list[tuple[str, float, Any]] = [
+        ("cover", 1.0, lambda doc: _cover(doc, r)),
+        ("rig", 1.0, lambda doc: _rig_page(doc, r)),
+        ("summary", 1.0 + n_imp / 40 + n_spec / 15, lambda doc: _summary_page(doc, r))]
     for s in r.specimens:
-        specimen_page(doc, r, s, dec)
-    _master_curve_page(doc, r)
-    _parameter_page(doc, r)
-    _control_pages(doc, r)
-    _provenance_page(doc, r)
+        out.append((f"specimen {s.id}", 1.6, lambda doc, s=s: specimen_page(doc, r, s, dec)))
+    out += [("master curves", 1.5, lambda doc: _master_curve_page(doc, r)),
+            ("parameters", 1.0 + 3 * n_spec / 45, lambda doc: _parameter_page(doc, r)),
+            ("control charts", 1.0 + len(r.control) / 2, lambda doc: _control_pages(doc, r)),
+            ("provenance", 1.0 + n_imp / 45, lambda doc: _provenance_page(doc, r))]
+    return out
+
+
+def build_document(r: LotResult) -> Document:
+    """All pages of the report of ``r`` (footers not yet added: :meth:`Document.finish`)."""
+    doc = new_document(r)
+    for _name, _cost, draw in sections(r):
+        draw(doc)
     return doc

@@ -75,11 +75,6 @@ def _chunks(costs: list[float], n: int) -> list[range]:
     return [r for r in out if len(r)]
 
 
-def _cost(fig) -> float:
-    """Relative drawing cost of a page: its artists (texts and axes dominate)."""
-    return 1.0 + 0.01 * len(fig.texts) + 0.5 * len(fig.axes)
-
-
 def _draw_pages(figs, pages: range, path: str, done: Callable[[int], None]) -> None:
     from matplotlib.backends.backend_pdf import PdfPages
 
@@ -89,16 +84,26 @@ def _draw_pages(figs, pages: range, path: str, done: Callable[[int], None]) -> N
             done(k)
 
 
-# the pages a forked worker draws (inherited, never pickled)
-_FORK_FIGS: list = []
-
-
-def _worker(pages: range, path: str, conn) -> None:  # pragma: no cover - in a child
+def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover - in a child
+    """Build the sections ``secs`` into a document of their own, learn the first page number
+    and the total from the parent, add the footers, draw the pages into ``path``."""
     try:
-        _draw_pages(_FORK_FIGS, pages, path, lambda k: conn.send(("page", k)))
-        conn.send(("done", pages.start))
+        doc = _pages.new_document(result)
+        every = _pages.sections(result)
+        for k in secs:
+            every[k][2](doc)
+        conn.send(("count", len(doc.pages), list(doc.titles)))
+        _kind, first, total = conn.recv()
+        figs = doc.finish(first, total)
+        if figs:
+            _draw_pages(figs, range(len(figs)), path,
+                        lambda k: conn.send(("page", doc.titles[k])))
+        conn.send(("done", bool(figs)))
     except BaseException as exc:  # noqa: BLE001 - reported to the parent
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception:  # noqa: BLE001 - the parent is gone
+            pass
     finally:
         conn.close()
         os._exit(0)
@@ -110,60 +115,73 @@ def _can_fork() -> bool:
     return "fork" in mp.get_all_start_methods() and threading.active_count() == 1
 
 
-def _render(figs, titles, folder: Path, workers: int, progress) -> list[Path]:
-    n = len(figs)
-    state = {"done": 0}
-
-    def done(k: int) -> None:
-        state["done"] += 1
-        if progress is not None:
-            progress(state["done"], n, titles[k])
-
-    workers = max(1, min(workers, n // MIN_PAGES_PER_WORKER))
+def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], list[str]]:
+    """Draw the report into page files in ``folder``: ``(files in order, page titles)``."""
+    secs = _pages.sections(result)
+    costs = [c for _, c, _ in secs]
+    workers = max(1, min(workers, int(sum(costs) // MIN_PAGES_PER_WORKER), len(secs)))
     if workers == 1 or not _can_fork():
+        doc = _pages.build_document(result)
+        figs = doc.finish()
         part = folder / "pages.pdf"
-        _draw_pages(figs, range(n), str(part), done)
-        return [part]
+        n = len(figs)
+        _draw_pages(figs, range(n), str(part), lambda k: progress and progress(
+            k + 1, n, doc.titles[k]))
+        return [part], list(doc.titles)
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("fork")
-    chunks = _chunks([_cost(f) for f in figs], workers)
+    chunks = _chunks(costs, workers)
     parts = [folder / f"pages-{r.start:04d}.pdf" for r in chunks]
-    global _FORK_FIGS
-    _FORK_FIGS = figs
-    procs, pending = [], set()
+    procs, conns = [], []
     try:
         for r, p in zip(chunks, parts, strict=True):
-            rd, wr = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_worker, args=(r, str(p), wr), daemon=True)
+            mine, theirs = ctx.Pipe(duplex=True)
+            proc = ctx.Process(target=_worker, args=(result, r, str(p), theirs), daemon=True)
             proc.start()
-            wr.close()  # the child's end: EOF here when the child dies
+            theirs.close()  # EOF here when the child dies
             procs.append(proc)
-            pending.add(rd)
-        while pending:
-            for rd in wait(list(pending)):
-                try:
-                    kind, value = rd.recv()
-                except EOFError:
-                    raise LabqcError("a process drawing report pages died before it "
-                                     "finished") from None
-                if kind == "page":
-                    done(value)
-                elif kind == "done":
-                    pending.discard(rd)
-                    rd.close()
+            conns.append(mine)
+
+        def receive(conn):
+            try:
+                msg = conn.recv()
+            except EOFError:
+                raise LabqcError("a process drawing report pages died before it "
+                                 "finished") from None
+            if msg[0] == "error":
+                raise LabqcError(f"drawing the report pages failed in a worker process: "
+                                 f"{msg[1]}")
+            return msg
+
+        counts = [receive(c) for c in conns]  # phase 1: every worker's pages and titles
+        total = sum(m[1] for m in counts)
+        titles = [t for m in counts for t in m[2]]
+        first = 1
+        for c, m in zip(conns, counts, strict=True):
+            c.send(("start", first, total))
+            first += m[1]
+        pending, done, drawn = set(conns), 0, {}
+        while pending:  # phase 2: the pages as they are drawn
+            for c in wait(list(pending)):
+                msg = receive(c)
+                if msg[0] == "page":
+                    done += 1
+                    if progress is not None:
+                        progress(done, total, msg[1])
                 else:
-                    raise LabqcError(f"drawing the report pages failed in a worker "
-                                     f"process: {value}")
+                    drawn[c] = msg[1]
+                    pending.discard(c)
     finally:
-        _FORK_FIGS = []
+        for c in conns:
+            c.close()
         for proc in procs:
             proc.join(timeout=30)
             if proc.is_alive():  # pragma: no cover - only after a failure above
                 proc.kill()
                 proc.join()
-    return parts
+    return [p for p, c in zip(parts, conns, strict=True) if drawn.get(c)], titles
 
 
 def write_report(result, path: str | Path, *, workers: int | None = None,
@@ -201,13 +219,12 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
 
     from labqc.report.archive import finish_pdf
 
+    _agg()
     with matplotlib.rc_context(RC):
-        pages = report_figures(result)
-        titles = [t for t, _ in pages]
         meta, created = _metadata(result)
         with atomic_path(path) as tmp, tempfile.TemporaryDirectory(
                 prefix=".report-", dir=path.parent) as d:
-            parts = _render([f for _, f in pages], titles, Path(d), workers, progress)
+            parts, titles = _render(result, Path(d), workers, progress)
             finish_pdf(parts, Path(tmp), titles, meta, created)
     result.provenance.setdefault("timing", {})["report_s"] = time.perf_counter() - t0
     return path
