@@ -149,3 +149,18 @@ def test_chunks_are_contiguous_and_balanced():
         assert len(ch) == n if n <= 2 else True
     a, b = report_pdf._chunks(costs, 2)
     assert abs(sum(costs[k] for k in a) - sum(costs[k] for k in b)) <= 5.0
+
+
+def test_run_qc_shows_report_progress_and_times_it(tmp_path):
+    from tests.test_qc_lot import spec_text
+
+    write_synthetic_lot(tmp_path / "lot", {"S1": NOMINAL}, velocities=(0.285,))
+    nom = simulate_features("SRKV", NOMINAL, 0.285)
+    seen = []
+    res = run_qc(tmp_path / "lot", parse_spec(spec_text(nom, specimens=1, impacts=1)),
+                 out=tmp_path / "o.pdf", workers=1, register=None,
+                 progress=lambda stage, i, n: seen.append((stage, i, n)))
+    rep = [(i, n) for stage, i, n in seen if stage == "report"]
+    n = len(pypdf.PdfReader(res.outputs["pdf"]).pages)
+    assert rep == [(i, n) for i in range(1, n + 1)], seen
+    assert res.provenance["timing"]["report_s"] > 0

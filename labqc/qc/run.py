@@ -111,7 +111,9 @@ def run_qc(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
         from labqc.report import write_report  # deliberately lazy: the report stack
 
         t0 = time.perf_counter()
-        write_report(result, pdf_path)
+        show = options.get("progress")  # the CLI's (stage, done, total) display
+        write_report(result, pdf_path, progress=(lambda i, n, _title: show("report", i, n))
+                     if show else None)
         result.provenance.setdefault("timing", {})["report_s"] = time.perf_counter() - t0
     atomic_write_text(outputs["json"], json.dumps(_jsonable(result.summary()), indent=1,
                                                   ensure_ascii=False) + "\n")
