@@ -54,8 +54,8 @@ def test_h5_round_trip_is_exact(tmp_path):
 def test_units_are_attributes(tmp_path):
     write_trace_h5(_trace(), tmp_path / "a.h5")
     with h5py.File(tmp_path / "a.h5", "r") as f:
-        assert f["time"].attrs["units"] == "s"
-        assert f["position"].attrs["units"] == "m"
+        assert f["entry/data/time"].attrs["units"] == "s"
+        assert f["entry/data/position"].attrs["units"] == "m"
         assert f.attrs["format"] == "labqc-trace"
 
 

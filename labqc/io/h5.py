@@ -34,6 +34,8 @@ import numpy as np
 from labqc._json import to_jsonable as _jsonable
 from labqc._version import __version__
 from labqc.errors import LabqcError
+from labqc.io import nexus
+from labqc.io.repack import repack
 from labqc.trace import Trace
 
 __all__ = [
@@ -52,7 +54,7 @@ __all__ = [
 ]
 
 FORMAT = "labqc-trace"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 STATUSES = ("recording", "complete", "incomplete")
 _RAW_FIELDS = {
     "distance": ("counts", "raw 18-bit distance values, error values included"),
@@ -95,6 +97,9 @@ FINAL_ATTRS: dict[str, Any] = {
 _TEXT_BYTES = 1024   # fixed length [bytes] of a final text attribute and of a /faults line
 _JSON_BYTES = 4000   # fixed length [bytes] of a final JSON attribute (events, ...)
 _SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+#: HDF5 file format bounds: SWMR needs the 1.10 formats at least; the lower bound 1.10 (not
+#: "latest") keeps compressed datasets readable by HDF5 1.10/1.12/1.14 tools (h5dump...).
+_LIBVER = ("v110", "latest")
 
 
 def _fit(text: str, size: int) -> bytes:
@@ -209,13 +214,19 @@ class TraceWriter:
         More root attributes that :meth:`finish` will set, with their placeholders (the type
         of the placeholder is the type of the final value: int, float, str, or JSON for
         lists, dicts and None).
-    chunk : int
-        HDF5 chunk length [samples].
+    chunk : int, optional
+        HDF5 chunk length [samples]; default: about one shot
+        (:func:`labqc.io.nexus.shot_chunk` of the rate and ``attrs["settings"]``). The
+        sample datasets are deflate-compressed (level 4, shuffled) chunk by chunk.
     reserve_bytes : int, optional
         Free space [bytes] the file system must keep beyond the samples of an append, so that
         the file can still be finished (default: two chunks of every dataset + 64 KiB); an
         append that would go below it raises :class:`TraceWriteError` instead ("disk full").
         0 disables the check.
+    compress : bool
+        Once finished, rewrite the file with one deflate-compressed chunk per dataset
+        (:func:`labqc.io.repack.repack`; left uncompressed if that fails). While recording
+        the datasets are uncompressed either way.
 
     Use as a context manager; leaving it by an exception finishes the file as incomplete.
 
@@ -227,13 +238,15 @@ class TraceWriter:
         Time [s] of the last sample appended.
     failed : str
         Why the file could not be written ("" while it can).
+    repacked : bool
+        Whether :meth:`finish` rewrote the file compressed.
     """
 
     def __init__(self, path, *, sample_rate: float, raw=("distance", "counter", "timestamp"),
                  attrs: dict[str, Any] | None = None,
                  groups: dict[str, dict[str, Any]] | None = None,
-                 final: dict[str, Any] | None = None, chunk: int = 4096,
-                 reserve_bytes: int | None = None):
+                 final: dict[str, Any] | None = None, chunk: int | None = None,
+                 reserve_bytes: int | None = None, compress: bool = True):
         import h5py
 
         self.path = Path(path)
@@ -243,12 +256,18 @@ class TraceWriter:
         self.n_faults = 0
         self.finished = False
         self.failed = ""
+        self.compress = bool(compress)
+        self.repacked = False
         self.raw = tuple(raw)
         unknown = set(self.raw) - set(_RAW_FIELDS)
         if unknown:
             raise LabqcError(f"unknown raw dataset {sorted(unknown)[0]!r}; "
                              f"allowed: {', '.join(_RAW_FIELDS)}")
         self._bytes_per_sample = 8 + 8 + 1 + 4 * len(self.raw)
+        if chunk is None:
+            chunk = nexus.shot_chunk(sample_rate, (attrs or {}).get("settings"))
+        if int(chunk) < 1:
+            raise LabqcError(f"chunk must be a number of samples >= 1; got {chunk!r}")
         self.reserve_bytes = (2 * int(chunk) * self._bytes_per_sample + 65536
                               if reserve_bytes is None else int(reserve_bytes))
         # set up under a temporary name, renamed once in SWMR mode: a kill during the set-up
@@ -256,7 +275,7 @@ class TraceWriter:
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.creating")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            f = h5py.File(tmp, "w", libver="latest")
+            f = h5py.File(tmp, "w", libver=_LIBVER)
         except OSError as exc:
             raise LabqcError(f"cannot create the trace file {self.path}: {exc}") from None
         self._f = f
@@ -279,10 +298,11 @@ class TraceWriter:
     def _create(self, f, sample_rate, attrs, groups, final, chunk: int) -> None:
         import h5py
 
+        created = utc_now()
         root = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
-            "created_utc": utc_now(),
+            "created_utc": created,
             "software": "labqc",
             "software_version": __version__,
             "kind": "acquisition",
@@ -292,6 +312,7 @@ class TraceWriter:
         given = attrs or {}
         root.update({k: v for k, v in given.items() if k not in declared})
         _set_attrs(f, root)
+        nexus.add_attr_units(f, None, root)
         for name, placeholder in declared.items():
             value = given.get(name)
             if name == "status" or value is None or (
@@ -301,34 +322,47 @@ class TraceWriter:
             elif isinstance(placeholder, int) and not isinstance(placeholder, bool):
                 value = int(value)
             _declare(f, name, value)
-        ck = (chunk,)
+        groups = {k: v for k, v in (groups or {}).items() if k in _GROUPS}
+        tree = nexus.create_tree(f, file_name=self.path.name, created=created, root=root,
+                                 groups=groups, version=__version__)
+        nexus.declare_end_time(tree["entry"])
+        data = tree["data"]
+        # uncompressed while recording (SWMR mode never reuses the space of a rewritten
+        # compressed chunk); finish() repacks the file with compressed chunks
+        opts = {"maxshape": (None,), "chunks": (chunk,)}
         self._ds = {
-            "time": f.create_dataset("time", (0,), maxshape=(None,), chunks=ck, dtype="f8"),
-            "position": f.create_dataset("position", (0,), maxshape=(None,), chunks=ck,
-                                         dtype="f8"),
-            "valid": f.create_dataset("valid", (0,), maxshape=(None,), chunks=ck, dtype="u1"),
+            "time": data.create_dataset("time", (0,), dtype="f8", **opts),
+            "position": data.create_dataset("position", (0,), dtype="f8", **opts),
+            "valid": data.create_dataset("valid", (0,), dtype="u1", **opts),
         }
-        self._ds["time"].attrs.update({"units": "s", "description":
+        self._ds["time"].attrs.update({"units": "s", "long_name": "time [s]", "description":
                                        "time since the first measurement after FIRE"})
         self._ds["position"].attrs.update({
-            "units": "m",
+            "units": "m", "long_name": "sled position [m]",
             "description": "calibrated sled position, increasing toward the specimen; "
                            "NaN where the sample is not a measurement"})
-        self._ds["valid"].attrs.update({"units": "1", "description": "1 = real measurement"})
-        g = f.create_group("raw")
+        self._ds["valid"].attrs.update({"units": "1", "long_name": "valid (1 = measurement)",
+                                        "description": "1 = real measurement"})
         for name in self.raw:
             units, desc = _RAW_FIELDS[name]
-            d = g.create_dataset(name, (0,), maxshape=(None,), chunks=ck, dtype="u4")
-            d.attrs.update({"units": units, "description": desc})
+            d = data.create_dataset("raw_" + name, (0,), dtype="u4", **opts)
+            d.attrs.update({"units": units, "long_name": f"raw sensor {name} [{units}]",
+                            "description": desc})
             self._ds["raw/" + name] = d
+        aux = ["valid"] + ["raw_" + name for name in self.raw]
+        data.attrs.create("auxiliary_signals", np.array([a.encode() for a in aux]),
+                          dtype=h5py.string_dtype("utf-8", max(len(a) for a in aux)))
         # fixed-length lines: variable-length strings live in HDF5's global heap, which a
         # SWMR reader of a file whose writer died cannot read
-        self._faults = f.create_dataset("faults", (0,), maxshape=(None,), chunks=(64,),
-                                        dtype=h5py.string_dtype("utf-8", _TEXT_BYTES))
+        self._faults = tree["entry"].create_dataset(
+            "faults", (0,), maxshape=(None,), chunks=(16,),
+            dtype=h5py.string_dtype("utf-8", _TEXT_BYTES))
         self._faults.attrs["description"] = "one JSON object per line: t [s], kind, detail"
-        for name in _GROUPS:
-            grp = f.create_group(name)
-            _set_attrs(grp, (groups or {}).get(name, {}))
+        for name, grp in tree.items():
+            if name in _GROUPS:
+                a = groups.get(name, {})
+                _set_attrs(grp, a)
+                nexus.add_attr_units(grp, name, a)
         f.swmr_mode = True
         f.flush()
 
@@ -472,7 +506,7 @@ class TraceWriter:
                 unstored = [(None, k, v) for k, v in final.items()
                             if k != "status" and not _write_in_place(f, k, v)]
                 for name, a in (groups or {}).items():
-                    grp = f.get(name)
+                    grp = f.get(nexus.V2_PATHS.get(name, name))
                     for k, v in a.items():
                         if v is not None and (grp is None or not _write_in_place(grp, k, v)):
                             unstored.append((name, k, v))
@@ -480,6 +514,7 @@ class TraceWriter:
                     self.fault(None, "writer", f"attribute {(name + '/') if name else ''}{k} "
                                f"was not declared when the file was created; its value: "
                                f"{json.dumps(_jsonable(v))}")
+                nexus.write_end_time(f, final["finished_utc"])
                 f.flush()
                 _write_in_place(f, "status", status)  # last: "complete" means all is there
                 f.flush()
@@ -491,6 +526,8 @@ class TraceWriter:
             _close_quietly(f)
         if error is not None:
             raise error
+        if self.compress:
+            self.repacked = repack(self.path, libver=_LIBVER)
 
 
 def _write_failure(exc: BaseException) -> str:
@@ -705,7 +742,7 @@ def _heap_unreadable(f) -> bool:
     states)? Older writers' files killed while recording are like that."""
     import h5py
 
-    d = f.get("faults")
+    d = f.get("faults")  # version 1 only: version 2 never had variable-length lines
     if not isinstance(d, h5py.Dataset) or d.ndim != 1:
         return False
     info = h5py.check_string_dtype(d.dtype)
@@ -808,6 +845,14 @@ def recording_state(path, attrs: dict[str, Any] | None = None) -> tuple[str, str
                          "'recording', no process on this machine writing it)")
 
 
+def _group_attrs(obj) -> dict[str, Any]:
+    """The labqc attributes of a group (decoded), without the NeXus class and the
+    ``<name>_units`` companions the format gives numeric attributes."""
+    attrs = {k: _decode_attr(v) for k, v in obj.attrs.items()}
+    return {k: v for k, v in attrs.items()
+            if k != "NX_class" and not (k.endswith("_units") and k[:-6] in attrs)}
+
+
 def _numbers_1d(group, name: str, path: Path, where: str | None = None) -> np.ndarray:
     """Dataset ``name`` as a 1-D numeric array, or a LabqcError naming file and dataset (a
     group, a scalar, a table, text or a compound type is no trace column)."""
@@ -852,7 +897,7 @@ def read_record_h5(path) -> TraceRecord:
     """Read a trace file completely (raw data, groups, fault log)."""
     path = Path(path)
     with _open_read(path) as f:
-        attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
+        attrs = {k: v for k, v in _group_attrs(f).items() if k not in nexus.NX_ROOT_ATTRS}
         if getattr(f, "recovery", ""):  # read from a copy with HDF5's status flags cleared
             attrs["recovered"] = f.recovery
         if attrs.get("format") != FORMAT:
@@ -862,23 +907,28 @@ def read_record_h5(path) -> TraceRecord:
         if not isinstance(ver, int) or ver > FORMAT_VERSION or ver < 1:
             raise LabqcError(f"{path}: trace format version {ver!r} is not supported "
                              f"(this labqc reads versions 1..{FORMAT_VERSION})")
+        loc = nexus.paths_for(ver)
         for name in ("time", "position", "valid"):
-            if name not in f:
-                raise LabqcError(f"{path}: dataset /{name} is missing")
-        time = _numbers_1d(f, "time", path)
-        position = _numbers_1d(f, "position", path)
-        valid = _numbers_1d(f, "valid", path).astype(bool)
+            if loc[name] not in f:
+                raise LabqcError(f"{path}: dataset /{loc[name]} is missing")
+        time = _numbers_1d(f, loc["time"], path)
+        position = _numbers_1d(f, loc["position"], path)
+        valid = _numbers_1d(f, loc["valid"], path).astype(bool)
         n = min(time.size, position.size, valid.size)  # a crash may leave them uneven
         raw = {}
-        if "raw" in f and hasattr(f["raw"], "keys"):  # a group
+        if ver < 2 and "raw" in f and hasattr(f["raw"], "keys"):  # a group
             for k in f["raw"]:
                 raw[k] = _numbers_1d(f["raw"], k, path, where=f"/raw/{k}")[:n]
                 n = min(n, raw[k].size)
-        groups = {name: {k: _decode_attr(v) for k, v in f[name].attrs.items()}
-                  for name in _GROUPS if name in f}
+        elif ver >= 2:
+            for k in _RAW_FIELDS:
+                if loc["raw/" + k] in f:
+                    raw[k] = _numbers_1d(f, loc["raw/" + k], path)[:n]
+                    n = min(n, raw[k].size)
+        groups = {name: _group_attrs(f[loc[name]]) for name in _GROUPS if loc[name] in f}
         faults = []
-        if "faults" in f:
-            faults = _fault_log(f["faults"])
+        if loc["faults"] in f:
+            faults = _fault_log(f[loc["faults"]])
     events = attrs.pop("events", []) or []
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     return TraceRecord(time=time[:n], position=position[:n], valid=valid[:n],

@@ -16,6 +16,14 @@ Layout::
         rebound_limit_lower    the largest Pi_tau_theta found without rebound (bracket)
         error/<name>           estimated absolute interpolation error per grid cell
 
+The ``axes/<name>`` datasets are HDF5 dimension scales (``CLASS = "DIMENSION_SCALE"``, named
+after the axis) attached to the dimensions of every node array (responses, status,
+diagnostics) and, without ``Pi_tau_theta``, of the per-column arrays (``rebound_limit*``);
+each such dimension is also labelled with the axis name. Tools that follow the HDF5
+dimension-scale convention (h5py ``dset.dims``, netCDF-4, HDFView, xarray via h5netcdf) then
+know the coordinates of each array without the ``axes`` attribute. The per-cell ``error``
+arrays (one less along every axis) have no scales.
+
 Files are written to a temporary name and renamed, so a crash never leaves half a file.
 """
 
@@ -120,6 +128,17 @@ def _jsonable(v):
     return v
 
 
+def _attach_scales(d, scales) -> None:
+    """Attach the axes' dimension scales ``scales`` (in order) to the dimensions of ``d``
+    and label them, if ``d`` has one dimension of each axis' length; else leave it."""
+    if d.shape != tuple(sc.shape[0] for sc in scales):
+        return
+    for i, sc in enumerate(scales):
+        name = sc.name.rsplit("/", 1)[-1]
+        d.dims[i].attach_scale(sc)
+        d.dims[i].label = name
+
+
 def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> Path:
     """Write a library file atomically (temporary file + rename). Returns the path."""
     import h5py
@@ -150,8 +169,11 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
                 for k, v in {**t.attrs, **t.counts()}.items():
                     g.attrs[k] = _jsonable(v)
                 ga = g.create_group("axes")
+                scales = []
                 for a in spec.axes:
                     d = ga.create_dataset(a.name, data=a.array)
+                    d.make_scale(a.name)
+                    scales.append(d)
                     d.attrs["coordinate"] = a.coordinate
                     if a.name in _AXIS_DESCRIPTION:
                         d.attrs["units"] = "1"
@@ -166,15 +188,19 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
                     d.attrs["units"] = "1"
                     d.attrs["definition"] = RESPONSE_DEFINITIONS[name]
                     d.attrs["interpolated_as"] = "log" if name in LOG_RESPONSES else "linear"
+                    _attach_scales(d, scales)
                 d = g.create_dataset("status", data=t.status.astype(np.int8), **comp)
                 d.attrs["codes"] = json.dumps(STATUS_CODES)
+                _attach_scales(d, scales)
                 idx = np.array(sorted(t.messages), dtype=np.int64)
                 g.create_dataset("failure_index", data=idx)
                 g.create_dataset("failure_message", data=[t.messages[i] for i in idx],
                                  dtype=h5py.string_dtype())
                 gd = g.create_group("diagnostics")
                 for name, arr in t.diagnostics.items():
-                    gd.create_dataset(name, data=arr, **comp)
+                    _attach_scales(gd.create_dataset(name, data=arr, **comp), scales)
+                columns = [sc for sc, a in zip(scales, spec.axes, strict=True)
+                           if a.name != "Pi_tau_theta"]
                 for name, arr, what in (
                         ("rebound_limit", t.rebound_limit,
                          "smallest Pi_tau_theta found with a rebound below which the column has "
@@ -184,6 +210,7 @@ def write_library(path, tables: dict[str, TableData], attrs: dict[str, Any]) -> 
                     d = g.create_dataset(name, data=arr)
                     d.attrs["units"] = "1"
                     d.attrs["description"] = what
+                    _attach_scales(d, columns)
                 ge = g.create_group("error")
                 ge.attrs["description"] = (
                     "estimated absolute interpolation error per grid cell (h versus 2h "

@@ -12,11 +12,14 @@ import pytest
 from typer.testing import CliRunner
 
 from labqc.cli import app
+from labqc.io.nexus import V2_PATHS  # where a version-2 trace keeps each item
 
 runner = CliRunner()
 
 
 def _compound(name):
+    name = V2_PATHS.get(name, name)
+
     def edit(f):
         v = f[name][()]
         del f[name]
@@ -25,6 +28,8 @@ def _compound(name):
 
 
 def _replace(name, value):
+    name = V2_PATHS.get(name, name)
+
     def edit(f):
         del f[name]
         f[name] = value
@@ -32,6 +37,8 @@ def _replace(name, value):
 
 
 def _replace_by_group(name):
+    name = V2_PATHS.get(name, name)
+
     def edit(f):
         del f[name]
         f.create_group(name)
@@ -40,7 +47,7 @@ def _replace_by_group(name):
 
 def _attr(group, key, value):
     def edit(f):
-        (f[group] if group else f).attrs[key] = value
+        (f[V2_PATHS.get(group, group)] if group else f).attrs[key] = value
     return edit
 
 

@@ -478,7 +478,7 @@ def test_a_reader_watching_the_recording_does_not_break_it(tmp_path):
         while proc.poll() is None:
             try:
                 with h5py.File(out, "r", swmr=True) as f:  # held open while it finishes
-                    f["time"].refresh()
+                    f["entry/data/time"].refresh()
                     time.sleep(0.02)
                 reads += 1
             except OSError:

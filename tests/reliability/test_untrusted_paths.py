@@ -23,7 +23,7 @@ def _with_stored_rig(shot, tmp_path, text):
     path = tmp_path / "edited.h5"
     shutil.copy(shot, path)
     with h5py.File(path, "r+") as f:
-        f["calibration"].attrs["rig_toml"] = text
+        f["entry/instrument/calibration"].attrs["rig_toml"] = text
     return path
 
 
