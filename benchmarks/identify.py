@@ -204,26 +204,46 @@ def timing(setup_hs, setup_fe, repeats, quick):
                         "err": max(abs(v) for v in e.values()),
                         "sims": f"{2 * idn.provenance['corrections']['evaluations']} "
                                 "(friction correction)"})
-    # refinement: half-space at two tolerances, and FE
+    out += refine_timing(setup_hs, setup_fe, max(3, repeats // 5))
+    return out
+
+
+#: refinement before issue 15 (adaptive solver, tol 1e-4, secant covariance) and now
+REFINE_MODES = (("adaptive (before)", dict(smooth=False, tol=1e-4, diff_step=1e-3)),
+                ("smooth (now)", {}))
+
+
+def refine_timing(setup_hs, setup_fe, repeats):
+    """Refinement per impact, both modes alternately on the same traces (warm medians)."""
+    from labqc.materials import PowerLaw
+
+    out = []
+    cases = [("SRKV", SRKV(E_inf=165e3, gamma=0.97, tau=0.76), 0.285),
+             ("LOG", LogCreep(E0=3e6, lam=2.0, tau=5e-3), 0.4),
+             ("PL", PowerLaw(E0=3e5, beta=0.4, tau=0.05), 0.3)]
     for model, mat, V in cases:
-        for label, setup, tol, tol_trace in (("half-space", setup_hs, 1e-3, 1e-5),
-                                             ("half-space", setup_hs, 1e-4, 1e-5),
-                                             ("100 mm bonded, FE", setup_fe, 1e-3, 1e-4)):
-            if quick and tol == 1e-3 and label == "half-space":
-                continue
-            imp = synthetic(mat, V, 7, setup, tol=tol_trace)
-            pri = aux(mat)
+        for label, setup in (("half-space", setup_hs), ("100 mm bonded, FE", setup_fe)):
+            imp = synthetic(mat, V, 7, setup, tol=1e-5 if setup.is_halfspace else 1e-4)
+            pri = aux(mat) if model != "PL" else []
             lid = identify_library(imp, model, setup, priors=pri)
-            ts, res = [], None
-            for _ in range(max(1, repeats // 10)):
-                t0 = time.perf_counter()
-                res = refine(imp, model, lid, setup, priors=pri,
-                             settings=RefineSettings(tol=tol))
-                ts.append(time.perf_counter() - t0)
-            e, _ = errors(res, mat)
-            out.append({"method": "refine", "model": model, "specimen": label, "tol": f"{tol:g}",
-                        "time": statistics.median(ts), "err": max(abs(v) for v in e.values()),
-                        "sims": str(res.refinement["n_simulations"])})
+            runs = {name: [] for name, _ in REFINE_MODES}
+            res = {}
+            for rep in range(repeats + 1):  # the first round warms the caches
+                for name, kw in REFINE_MODES:
+                    t0 = time.perf_counter()
+                    res[name] = refine(imp, model, lid, setup, priors=pri,
+                                       settings=RefineSettings(**kw))
+                    if rep:
+                        runs[name].append(time.perf_counter() - t0)
+            for name, _ in REFINE_MODES:
+                r = res[name]
+                e, z = errors(r, mat)
+                out.append({"method": f"refine, {name}", "model": model, "specimen": label,
+                            "tol": f"{r.refinement['tol']:.2g}",
+                            "time": statistics.median(runs[name]),
+                            "err": max(abs(v) for v in e.values()),
+                            "z": max(abs(v) for v in z.values()),
+                            "sims": str(r.refinement["n_simulations"])})
     return out
 
 
@@ -234,7 +254,21 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "identify.md"))
     ap.add_argument("--only", default=None, help="e.g. SRKV:C (one model and scenario)")
+    ap.add_argument("--refine-timing", action="store_true",
+                    help="only the refinement timing, both solver modes (issue 15)")
     a = ap.parse_args()
+    if a.refine_timing:
+        setup_hs = RigSetup(friction_force=FRICTION)
+        setup_fe = RigSetup(friction_force=FRICTION, thickness=0.1, radius=0.4)
+        lines = [f"Machine: {machine()}", "",
+                 "| method | model | specimen | tol | time | largest error | largest z | "
+                 "simulations |", "|---|---|---|---|---|---|---|---|"]
+        for r in refine_timing(setup_hs, setup_fe, a.repeats):
+            lines.append(f"| {r['method']} | {r['model']} | {r['specimen']} | {r['tol']} | "
+                         f"{r['time']:.2f} s | {r['err']:.2g} | {r['z']:.2f} | {r['sims']} |")
+            print(lines[-1], flush=True)
+        print("\n".join(lines))
+        return
     n = 4 if a.quick else a.n
     from labqc.library import load_library
 
@@ -293,6 +327,7 @@ def main():
               "|---|---|---|---|---|---|---|"]
     for r in timing(setup_hs, setup_fe, a.repeats, a.quick):
         t = f"{1e3 * r['time']:.1f} ms" if r["time"] < 1 else f"{r['time']:.2f} s"
+        r["method"] += f" (z {r['z']:.2f})" if "z" in r else ""
         lines.append(f"| {r['method']} | {r['model']} | {r['specimen']} | {r['tol']} | {t} | "
                      f"{r['err']:.2g} | {r['sims']} |")
         print(lines[-1], flush=True)

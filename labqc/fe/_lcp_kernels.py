@@ -53,6 +53,73 @@ def _solve_passive(A, q, passive, x):
 
 
 @njit(cache=True)
+def _leading_factors(C):
+    """Factors for :func:`_lcp_bpp_rank1`: the Cholesky factor L of C (lower) and, for every
+    leading block k, W[k-1, :k] = C[:k, :k]^-1 1 and sw[k-1] = 1^T C[:k, :k]^-1 1 (the
+    leading blocks of L are the Cholesky factors of the leading blocks of C)."""
+    m = C.shape[0]
+    L = np.zeros((m, m))
+    for j in range(m):
+        s = C[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, m):
+            s = C[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    W = np.zeros((m, m))
+    sw = np.zeros(m)
+    y = np.empty(m)
+    for kk in range(1, m + 1):
+        for i in range(kk):
+            s = 1.0
+            for k in range(i):
+                s -= L[i, k] * y[k]
+            y[i] = s / L[i, i]
+        for i in range(kk - 1, -1, -1):
+            s = y[i]
+            for k in range(i + 1, kk):
+                s -= L[k, i] * W[kk - 1, k]
+            W[kk - 1, i] = s / L[i, i]
+        acc = 0.0
+        for i in range(kk):
+            acc += W[kk - 1, i]
+        sw[kk - 1] = acc
+    return L, W, sw
+
+
+@njit(cache=True)
+def _solve_leading(L, W, sw, c0, kappa, q, k, x):
+    """x[:k] = -(c0 C_kk + kappa 1 1^T)^-1 q[:k] by the stored factor of C_kk and
+    Sherman-Morrison (O(k^2) instead of a new O(k^3) Cholesky); x[k:] = 0."""
+    n = q.size
+    for i in range(n):
+        x[i] = 0.0
+    if k == 0:
+        return
+    y = np.empty(k)
+    for i in range(k):
+        s = -q[i]
+        for j in range(i):
+            s -= L[i, j] * y[j]
+        y[i] = s / L[i, i]
+    for i in range(k - 1, -1, -1):
+        s = y[i]
+        for j in range(i + 1, k):
+            s -= L[j, i] * x[j]
+        x[i] = s / L[i, i]
+    r = kappa / c0
+    acc = 0.0
+    for i in range(k):
+        acc += x[i]
+    f = r * acc / (1.0 + r * sw[k - 1])
+    for i in range(k):
+        x[i] = (x[i] - f * W[k - 1, i]) / c0
+
+
+@njit(cache=True)
 def _lcp_bpp(A, q, passive, x, w, rtol, maxit):
     """Solve the LCP  x >= 0, w = A x + q >= 0, x.w = 0  for symmetric positive-definite A.
 
@@ -62,7 +129,17 @@ def _lcp_bpp(A, q, passive, x, w, rtol, maxit):
     start) and holds the final one. ``x`` and ``w`` are outputs. Returns the number of
     iterations, or -1 if ``maxit`` was reached, -2 if a principal submatrix was not SPD.
     """
+    E = np.zeros((0, 0))
+    return _lcp_bpp_rank1(A, q, passive, x, w, rtol, maxit, E, E, np.zeros(0), 1.0, 0.0)
+
+
+@njit(cache=True)
+def _lcp_bpp_rank1(A, q, passive, x, w, rtol, maxit, L, W, sw, c0, kappa):
+    """:func:`_lcp_bpp` for A = c0 C + kappa 1 1^T with the factors of C from
+    :func:`_leading_factors` (L empty: none). A leading passive set {0..k-1} (the usual
+    contact disc) is solved from the stored factor in O(k^2); any other by a new Cholesky."""
     n = q.size
+    fast = L.shape[0] >= n
     qscale = 0.0
     for i in range(n):
         qscale = max(qscale, abs(q[i]))
@@ -75,7 +152,17 @@ def _lcp_bpp(A, q, passive, x, w, rtol, maxit):
     best = n + 1
     chances = 3
     for it in range(1, maxit + 1):
-        if not _solve_passive(A, q, passive, x):
+        lead = 0
+        if fast:
+            while lead < n and passive[lead]:
+                lead += 1
+            for i in range(lead, n):
+                if passive[i]:
+                    lead = -1
+                    break
+        if lead >= 0 and fast:
+            _solve_leading(L, W, sw, c0, kappa, q, lead, x)
+        elif not _solve_passive(A, q, passive, x):
             return -2
         xscale = 0.0
         for i in range(n):

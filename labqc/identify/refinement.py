@@ -66,6 +66,10 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 _FAIL = 1e3
+#: smooth mode: the fit's own solver tolerance at most this tight (finer: by correction)
+_FIT_TOL = 1e-4
+#: smooth mode: re-plan when a material coordinate (log E, shape, log tau) moved this far
+_REPLAN = 0.2
 
 
 @dataclass(frozen=True)
@@ -99,8 +103,12 @@ class RefineSettings:
         differentiable and the Jacobian at the solution is the covariance's. False: the
         adaptive solver for every simulation (the behaviour before issue 15; slower).
     fe_resolution : int or None
-        FE resolution (cells across the contact zone) on a finite specimen; default the FE
-        model's default (24: force error ~0.1-0.2 %, ``docs/fe.md``) whatever ``tol``.
+        FE resolution (cells across the contact zone) on a finite specimen. Default (None):
+        the fit runs the FE model's default resolution (24; force error ~0.1-0.2 %,
+        ``docs/fe.md``) and adds the difference between the resolution ``tol`` asks for
+        (:func:`labqc.solvers.layer.resolution_for_tol`) and it, from one run of each at the
+        start (defect correction: the fine model's trajectory to first order in the
+        parameter change, at the coarse model's cost). An integer: that resolution alone.
     """
 
     tol: float | None = None
@@ -177,6 +185,16 @@ class _Impact:
         self.local_hi = [5.0, 2.0 * self.V, max(1.0, 10 * self.d)] + (
             [2000.0] if self.fit_surface else [])
         self.n_res = self.t.size + (0 if self.vel is None else self.vel[0].size)
+        self.corr = None
+
+    def set_correction(self, fine, coarse, d):
+        """Add ``fine - coarse`` (positions from onset of two simulations at the start) to
+        every simulated position: the fine FE model's trajectory at the cost of the coarse
+        one, to first order in the parameter change (defect correction)."""
+        lo = float(self.t[0] - self.t0) - 6.0 * self.dt
+        hi = float(self.t[-1] - self.t0) + 6.0 * self.dt
+        tg = np.linspace(max(lo, 0.0), max(hi, 1e-9), 4001)
+        self.corr = (tg, simulated_position(fine, tg, d) - simulated_position(coarse, tg, d))
 
     @property
     def n_local(self) -> int:
@@ -188,6 +206,8 @@ class _Impact:
         xs = self.xs + (loc[3] * 1e-6 if self.fit_surface else 0.0)
         tp = self.t - self.t0 - shift
         u = simulated_position(res, tp, d)
+        if self.corr is not None:
+            u += np.interp(tp, self.corr[0], self.corr[1])
         pre = tp < 0
         u[pre] = V * tp[pre] - 0.5 * d * tp[pre] ** 2
         out = [(xs + u - self.x) / self.sigma]
@@ -224,6 +244,7 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     from scipy.optimize import least_squares  # deliberately lazy: scipy.optimize is heavy
 
     from labqc.fe.compliance import DEFAULT_RESOLUTION
+    from labqc.solvers.layer import resolution_for_tol, simulate_layer
     from labqc.solvers.smooth import simulate_smooth, smooth_plan
 
     t_begin = time.perf_counter()
@@ -266,19 +287,37 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     tol = s.tol if s.tol is not None else data_tolerance(data)
     plans: dict[int, object] = {}
     fe_res = s.fe_resolution or DEFAULT_RESOLUTION
-    if s.smooth:
-        # one adaptive planning run per impact at the start; its discretisation is then fixed
-        mat0 = spec.material(spec.params_from_q(x0[:nq]), setup.nu)
+    # the fit runs at tol_fit (and the FE model at fe_res); a fine run at tol (and the FE
+    # resolution tol asks for) at the plan point corrects it (defect correction)
+    tol_fit = max(tol, _FIT_TOL) if s.smooth else tol
+
+    def prepare(xc):
+        """Plans (one adaptive run per impact) and corrections at the point xc."""
+        mat0 = spec.material(spec.params_from_q(xc[:nq]), setup.nu)
+        cache.clear()
         for k, dk in enumerate(data):
-            imp0 = Impactor(R=setup.R, M=setup.M, V=float(x0[offs[k] + 1]),
-                            friction=float(x0[offs[k] + 2]) * setup.M, shape=setup.shape)
+            imp0 = Impactor(R=setup.R, M=setup.M, V=float(xc[offs[k] + 1]),
+                            friction=float(xc[offs[k] + 2]) * setup.M, shape=setup.shape)
             try:
-                plans[k] = smooth_plan(mat0, imp0, setup.specimen(), tol=tol,
+                plans[k] = smooth_plan(mat0, imp0, setup.specimen(), tol=tol_fit,
                                        resolution=fe_res)
+                n_sim[0] += 1
+                fe = plans[k].solver == "fe"
+                fine_res = resolution_for_tol(tol) if s.fe_resolution is None else fe_res
+                dk.corr = None
+                if tol < tol_fit or (fe and fine_res > fe_res):
+                    fine = (simulate_layer(mat0, imp0, setup.specimen(), tol=tol,
+                                           resolution=fine_res) if fe else
+                            simulate(mat0, imp0, setup.specimen(), tol=tol))
+                    dk.set_correction(fine, simulate_smooth(mat0, imp0, plans[k]),
+                                      float(xc[offs[k] + 2]))
+                    n_sim[0] += 2
             except SimulationError as exc:
-                raise LabqcError(f"impact {dk.imp.label or k}: the start of the refinement "
-                                 f"cannot be simulated: {exc}") from None
-            n_sim[0] += 1
+                raise LabqcError(f"impact {dk.imp.label or k}: the refinement cannot simulate "
+                                 f"its starting point: {exc}") from None
+
+    if s.smooth:
+        prepare(x0)
 
     def run(q, V, d, k=0):
         mat = spec.material(spec.params_from_q(q), setup.nu)
@@ -367,6 +406,14 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         ftol = max(1e-10, 0.005 / max(n_rows, 1))
         sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
                             max_nfev=int(s.max_nfev), ftol=ftol, xtol=1e-8, gtol=1e-8)
+        if np.max(np.abs(sol.x[:nq] - x0[:nq])) > _REPLAN:
+            # moved far from the plan: plan and correct again there, and polish
+            n_first = int(sol.nfev)
+            prepare(sol.x)
+            sol = least_squares(fun, sol.x, jac=jac, bounds=(lo, hi), method="trf",
+                                x_scale="jac", max_nfev=int(s.max_nfev), ftol=ftol,
+                                xtol=1e-8, gtol=1e-8)
+            sol.nfev += n_first
     else:
         sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
                             max_nfev=int(s.max_nfev), ftol=1e-10, xtol=1e-10, gtol=1e-10)
@@ -484,7 +531,8 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         "n_samples": int(n_res), "nuisance": nuis, "time_s": t_end - t_begin,
         "time_per_impact_s": (t_end - t_begin) / len(data), "status": sol.message,
         "solver": ("mdr" if setup.is_halfspace else "fe (where the finite size matters)"),
-        "tol": tol, "mode": "smooth" if s.smooth else "adaptive",
+        "tol": tol, "tol_fit": tol_fit, "mode": "smooth" if s.smooth else "adaptive",
+        "corrected": [d.corr is not None for d in data],
         "plans": [{"solver": p.solver, "steps": p.n_steps} for p in plans.values()],
     }
     prov = {"software": "labqc", "version": __version__, "method": "refine",

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from labqc.fe._lcp_kernels import _lcp_bpp
+from labqc.fe._lcp_kernels import _lcp_bpp_rank1
 from labqc.solvers._mdr_kernels import _edge, _solve_delta
 from labqc.solvers._stepping import _advance, _exp_integrator, _history, _store
 
@@ -183,10 +183,11 @@ def _run_mdr_fixed(g, z, q, phi, zeta, J0, Ji, lam, inv_eta, one_m_nu2, M, fric,
 
 @njit(cache=True)
 def _run_fe_fixed(C, phir, m, rnode, J0, Ji, lam, inv_eta, M, fric, grid, dt_ext, t_limit,
-                  V, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, psi_rec, counts):
+                  V, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, psi_rec, counts, L, W, sw):
     """Finite-specimen (condensed FE) impact on the given step sequence; see
-    :func:`_run_mdr_fixed`. ``counts`` receives [records, LCP iterations, friction
-    iterations]."""
+    :func:`_run_mdr_fixed`. ``L, W, sw``: factors of ``C[:m, :m]``
+    (:func:`labqc.fe._lcp_kernels._leading_factors`), reused by every contact solve.
+    ``counts`` receives [records, LCP iterations, friction iterations]."""
     n = C.shape[0]
     K = Ji.size
     cap = t_rec.size
@@ -254,7 +255,7 @@ def _run_fe_fixed(C, phir, m, rnode, J0, Ji, lam, inv_eta, M, fric, grid, dt_ext
                 if qv[i] < qmin:
                     qmin = qv[i]
                 trial[i] = active[i]
-            it = _lcp_bpp(A, qv, trial, x, w, 1e-13, 10 * m + 50)
+            it = _lcp_bpp_rank1(A, qv, trial, x, w, 1e-13, 10 * m + 50, L, W, sw, c0, kappa)
             if it < 0:
                 failed = True
                 break

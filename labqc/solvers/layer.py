@@ -37,7 +37,7 @@ from numba import njit
 
 from labqc._version import __version__
 from labqc.errors import LabqcError, NoReboundError, SimulationError
-from labqc.fe._lcp_kernels import _lcp_bpp
+from labqc.fe._lcp_kernels import _lcp_bpp_rank1, _leading_factors
 from labqc.fe.compliance import DEFAULT_RESOLUTION, surface_compliance
 from labqc.fe.contact import indenter_gap
 from labqc.fe.layer_theory import layer_c1
@@ -84,12 +84,13 @@ N_STATE = 19
 
 @njit(cache=True)
 def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, rnode,
-               t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, st):
+               t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, st, L, W, sw):
     """Advance the impact on the condensed compliance until separation or a caller event.
 
     C (n x n, m/N at unit modulus), phir (n, initial gaps, m), m (nodes the indenter can
     reach: the first m), f (n, nodal forces N), phi (n x K Dirichlet internal variables),
-    zeta (n, fluid term), active (n, bool, warm start). Records go to *_rec. Returns ST_*.
+    zeta (n, fluid term), active (n, bool, warm start), L, W, sw (factors of C[:m, :m] from
+    ``_leading_factors``, reused by every contact solve). Records go to *_rec. Returns ST_*.
     """
     n = f.size
     K = Ji.size
@@ -151,7 +152,7 @@ def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, 
             for j in range(m):
                 A[i, j] = c0 * C[i, j] + kappa
             trial[i] = active[i]
-        it = _lcp_bpp(A, q, trial, x, w, 1e-13, 10 * m + 50)
+        it = _lcp_bpp_rank1(A, q, trial, x, w, 1e-13, 10 * m + 50, L, W, sw, c0, kappa)
         if it < 0:
             status = ST_LCP
             break
@@ -268,6 +269,7 @@ def _run_once(material, impactor, comp, hs, T_est, cfg, tol, max_time):
         raise SimulationError("the candidate contact zone lies outside the sphere")
     phir = np.where(reach, phir_all, 0.0)
     C = np.ascontiguousarray(comp.C)
+    L, W, sw = _leading_factors(np.ascontiguousarray(C[:m, :m]))
     dt0 = cfg["dt0_over_theta"] * min(hs.theta, T_est)
     t_limit = max_time if max_time is not None else 100.0 * T_est
     t_fit = 10.0 * T_est
@@ -304,7 +306,7 @@ def _run_once(material, impactor, comp, hs, T_est, cfg, tol, max_time):
         while True:
             status = _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M,
                                 fric, comp.r, rec["t"], rec["u"], rec["v"], rec["a"],
-                                rec["F"], rec["c"], st)
+                                rec["F"], rec["c"], st, L, W, sw)
             if status == ST_OUTPUT_FULL:
                 if cap >= _MAX_RECORDS:
                     raise NoReboundError(

@@ -91,6 +91,7 @@ class SmoothPlan:
     M: float
     shape: str
     reference: ImpactResult = field(repr=False)
+    _factors: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_steps(self) -> int:
@@ -223,6 +224,18 @@ def smooth_plan(material, impactor: Impactor, specimen: Specimen | None = None,
         specimen=specimen, R=impactor.R, M=impactor.M, shape=impactor.shape, reference=res)
 
 
+def _factors(plan: SmoothPlan, m: int):
+    """Cholesky factors of the plan's compliance on the m reachable nodes (computed once per
+    plan: the compliance does not change within a fit)."""
+    from labqc.fe._lcp_kernels import _leading_factors
+
+    got = plan._factors.get(m)
+    if got is None:
+        got = _leading_factors(np.ascontiguousarray(plan.compliance.C[:m, :m]))
+        plan._factors[m] = got
+    return got
+
+
 def _separation(rec, n, fric, M):
     """Separation time and state from the root of the linear interpolant of psi."""
     t, u, v, psi = rec["t"], rec["u"], rec["v"], rec["psi"]
@@ -321,10 +334,11 @@ def simulate_smooth(material, impactor: Impactor, plan: SmoothPlan,
             m = int(reach.sum())
             phir = np.ascontiguousarray(np.where(reach, phir_all, 0.0))
             # the compliance is for E = 1 Pa; J carries the modulus
+            L, W, sw = _factors(plan, m)
             status = SK._run_fe_fixed(
                 np.ascontiguousarray(comp.C), phir, m, np.ascontiguousarray(comp.r), J0, Ji,
                 lam, inv_eta, M, fric, grid, dt_ext, t_limit, V, rec["t"], rec["u"],
-                rec["v"], rec["a"], rec["F"], rec["c"], rec["psi"], counts)
+                rec["v"], rec["a"], rec["F"], rec["c"], rec["psi"], counts, L, W, sw)
         if status == SK.ST_OUTPUT_FULL:
             if cap >= _MAX_RECORDS:
                 raise NoReboundError(f"no rebound: no separation after {cap} time steps")
