@@ -130,15 +130,17 @@ def _check_reachable(scheduler) -> None:
     if not host or not port:
         raise LabqcError(f"scheduler address must look like tcp://HOST:PORT, got {scheduler!r}")
     try:
-        sock = socket.create_connection((host, port), timeout=5.0)
+        sock = socket.create_connection((host, port), timeout=CONNECT_TIMEOUT)
     except OSError as exc:
         raise LabqcError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}") from None
     with sock:
         _check_dask_greeting(sock, scheduler)
 
 
-#: How long a scheduler may take to send its handshake after the connection [s].
-HANDSHAKE_TIMEOUT = 5.0
+#: How long a scheduler may take to accept a connection, and then to send its handshake [s]
+#: (together under 5 s: an unreachable scheduler fails within 5 s).
+CONNECT_TIMEOUT = 2.5
+HANDSHAKE_TIMEOUT = 2.0
 
 
 def _check_dask_greeting(sock, scheduler: str) -> None:
@@ -219,7 +221,7 @@ class TaskRunner:
                                  "dask[distributed] (pip install 'labqc[dist]')") from None
             _check_reachable(self.scheduler)
             try:
-                self.client = Client(self.scheduler, timeout="20s")
+                self.client = Client(self.scheduler, timeout=f"{CONNECT_TIMEOUT + 2.5:g}s")
             except (OSError, TimeoutError) as exc:
                 raise LabqcError(f"cannot connect to the Dask scheduler {self.scheduler!r}: "
                                  f"{exc}") from None

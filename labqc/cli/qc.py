@@ -57,6 +57,10 @@ def qc_cmd(
 
     labqc qc baseline REGISTER [--lots A..B | --first N] freezes the control charts' Phase I
     baseline from chosen lots of a register (see labqc qc baseline --help)."""
+    if scheduler is not None:  # before the heavy imports and the lot's hashing: fails in < 5 s
+        from labqc.runner import _check_reachable
+
+        _check_reachable(scheduler)
     from labqc.qc import run_qc
     from labqc.qc.console import progress_printer, qc_text
 

@@ -36,8 +36,10 @@ def qc_text(r: LotResult) -> str:
     if r.notes:
         lines.append(f"notes      {len(r.notes)} (in the report and the JSON results)")
     t = r.provenance.get("timing", {})
+    cl = r.provenance.get("cluster") or {}
+    where = f"dask at {cl['scheduler']}" if cl.get("scheduler") else r.provenance.get("backend")
     lines.append(f"time       {t.get('total_s', float('nan')):.1f} s "
-                 f"({r.provenance.get('backend')}, {r.provenance.get('workers')} worker(s))")
+                 f"({where}, {r.provenance.get('workers')} worker(s))")
     for key in ("pdf", "json", "csv", "register"):
         if key in r.outputs:
             lines.append(f"{key:<10} {r.outputs[key]}")

@@ -406,6 +406,7 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
                 ident_out[sid] = out
             timing["identification_s"] = time.perf_counter() - t0
         backend, n_workers = runner.backend, runner.n_workers
+        cluster = getattr(runner, "cluster", None)  # Dask: scheduler and worker addresses
         if runner.warm_s is not None:
             timing["warm_up_s"] = runner.warm_s
 
@@ -434,6 +435,8 @@ def evaluate_lot(lot_dir: str | Path, spec: ProductSpec | str | Path, *,
     timing["traces_per_s"] = n_files / timing["total_s"] if timing["total_s"] > 0 else math.nan
     provenance = _provenance(spec, lot, impacts, specimens, setup, backend, n_workers, timing,
                              analysis_settings, refine, library, rig_source)
+    if cluster:
+        provenance["cluster"] = cluster
     return replace(result, setup=setup, provenance=provenance)
 
 

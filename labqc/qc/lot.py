@@ -214,7 +214,9 @@ def discover_lot(lot_dir: str | Path, *, lot_id: str | None = None,
     Parameters
     ----------
     lot_dir : path
-        The lot folder (not searched recursively).
+        The lot folder (not searched recursively); made absolute (``LotInput.directory`` and
+        every ``LotFile.path``), so that worker processes in another working folder, or on
+        another machine mounting the folder at the same path, find the files.
     lot_id, operator : str, optional
         Override the manifest and the files' attributes.
 
@@ -223,7 +225,7 @@ def discover_lot(lot_dir: str | Path, *, lot_id: str | None = None,
     LabqcError
         The folder does not exist or holds no trace file; a bad ``lot.toml``.
     """
-    d = Path(lot_dir)
+    d = Path(lot_dir).absolute()  # workers (Dask, other machines) have their own cwd
     if not d.is_dir():
         raise LabqcError(f"lot folder {d} does not exist or is not a folder")
     manifest: dict[str, Any] = {}

@@ -32,7 +32,8 @@ from labqc.signal import AnalysisSettings, RigParams, analyse_impact
 from labqc.signal.synthetic import hertz_contact, synthetic_trace
 from labqc.solvers import simulate
 
-__all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers", "warm_up"]
+__all__ = ["analyse_file", "identify_specimen", "run_tasks", "resolve_workers", "warm_up",
+           "check_workers_see", "unreadable_paths"]
 
 #: Longest array handed back for the report's curves (decimated beyond it).
 _MAX_POINTS = 1500
@@ -312,8 +313,92 @@ def _forks() -> bool:
 # --------------------------------------------------------------------------- execution
 
 
+#: How long a Dask run waits for the scheduler to have a worker [s].
+WORKER_WAIT_S = 5.0
+#: How long the check that every worker reads the lot's files may take [s].
+PATH_CHECK_S = 20.0
+
+
+def unreadable_paths(paths: list[str]) -> list[str]:
+    """The paths of ``paths`` this process cannot open for reading (run on every Dask worker
+    before a lot is analysed there)."""
+    bad = []
+    for p in paths:
+        try:
+            with open(p, "rb") as f:
+                f.read(1)
+        except OSError:
+            bad.append(p)
+    return bad
+
+
+def check_workers_see(client, paths: list[str], scheduler: str = "") -> None:
+    """Raise unless every worker of the Dask ``client`` can read every file of ``paths``
+    (absolute paths: a worker runs in its own working folder).
+
+    Raises
+    ------
+    LabqcError
+        ``workers must share the lot folder: worker tcp://... cannot read /abs/path`` (the
+        first worker and file; how many more), or a worker that does not answer.
+    """
+    relative = [p for p in paths if not os.path.isabs(p)]
+    if relative:
+        raise LabqcError(f"paths sent to Dask workers must be absolute, got {relative[0]!r}")
+    try:
+        answers = client.run(unreadable_paths, list(paths), on_error="return")
+    except Exception as exc:  # noqa: BLE001 - a cluster that cannot run the check
+        raise LabqcError(f"the Dask workers of {scheduler or 'the scheduler'} could not check "
+                         f"the lot's files: {_reason(exc)}") from None
+    problems = []
+    for worker, bad in sorted(answers.items()):
+        if isinstance(bad, BaseException):
+            problems.append(f"worker {worker} failed to check the files ({_reason(bad)})")
+        elif bad:
+            more = f" (and {len(bad) - 1} more file(s))" if len(bad) > 1 else ""
+            problems.append(f"worker {worker} cannot read {bad[0]}{more}")
+    if problems:
+        extra = f"; {len(problems) - 1} more worker(s) too" if len(problems) > 1 else ""
+        raise LabqcError(f"workers must share the lot folder: {problems[0]}{extra} (mount the "
+                         "folder at the same path on every worker machine: docs/distributed.md)")
+
+
 class _Runner(TaskRunner):
-    """The QC's runner (kept for existing imports): :class:`labqc.runner.TaskRunner`."""
+    """The QC's runner: :class:`labqc.runner.TaskRunner`, plus for Dask: waits (up to
+    :data:`WORKER_WAIT_S`) for a worker, records the scheduler's address and its workers
+    (``cluster``), and checks that every worker reads the trace files before they are
+    analysed there (:func:`check_workers_see`)."""
+
+    cluster: dict[str, Any] | None = None
+
+    def __enter__(self):
+        super().__enter__()
+        if self.client is not None:
+            try:
+                self.client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+            except (TimeoutError, OSError):
+                self.__exit__(None, None, None)
+                raise LabqcError(f"the Dask scheduler {self.scheduler} has no worker (none "
+                                 f"connected within {WORKER_WAIT_S:g} s): start one with "
+                                 f"'dask worker {self.scheduler}'") from None
+            self._note_cluster()
+        return self
+
+    def _note_cluster(self) -> None:
+        info = self.client.scheduler_info(n_workers=-1)
+        workers = sorted((info.get("workers") or {}).keys())
+        self.n_workers = len(workers)
+        self.cluster = {"scheduler": info.get("address") or str(self.scheduler),
+                        "scheduler_given": str(self.scheduler), "n_workers": len(workers),
+                        "workers": workers,
+                        "threads": int(sum(w.get("nthreads", 0) for w in
+                                           (info.get("workers") or {}).values()))}
+
+    def map(self, fn, calls, *args, **kwargs):
+        if self.client is not None and fn is analyse_file and calls:
+            check_workers_see(self.client, [c[0] for c in calls], str(self.scheduler))
+            self._note_cluster()  # the workers that were there when the lot ran
+        return super().map(fn, calls, *args, **kwargs)
 
 
 def run_tasks(workers: int | None = None, scheduler: str | None = None,
