@@ -7,6 +7,39 @@ from numba import njit
 
 
 @njit(cache=True)
+def _cholesky(L, m):
+    """In-place lower Cholesky factor of L[:m, :m] (upper part ignored). False if not SPD."""
+    for j in range(m):
+        s = L[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if s <= 0.0:
+            return False
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, m):
+            s = L[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def _forward_backward(L, b, k, y, out):
+    """out[:k] = (L L^T)^-1 b[:k] for the lower factor L[:k, :k] (y: work array)."""
+    for i in range(k):
+        s = b[i]
+        for j in range(i):
+            s -= L[i, j] * y[j]
+        y[i] = s / L[i, i]
+    for i in range(k - 1, -1, -1):
+        s = y[i]
+        for j in range(i + 1, k):
+            s -= L[j, i] * out[j]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
 def _solve_passive(A, q, passive, x):
     """x_P = -A_PP^{-1} q_P, x_Z = 0 (Cholesky). Returns False if A_PP is not SPD."""
     n = q.size
@@ -23,32 +56,16 @@ def _solve_passive(A, q, passive, x):
     for a in range(m):
         for b in range(m):
             L[a, b] = A[idx[a], idx[b]]
-    # in-place Cholesky (lower)
-    for j in range(m):
-        s = L[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if s <= 0.0:
-            return False
-        L[j, j] = np.sqrt(s)
-        for i in range(j + 1, m):
-            s = L[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
+    if not _cholesky(L, m):
+        return False
+    b = np.empty(m)
+    for i in range(m):
+        b[i] = -q[idx[i]]
     y = np.empty(m)
+    sol = np.empty(m)
+    _forward_backward(L, b, m, y, sol)
     for i in range(m):
-        s = -q[idx[i]]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * y[k]
-        y[i] = s / L[i, i]
-    for i in range(m):
-        x[idx[i]] = y[i]
+        x[idx[i]] = sol[i]
     return True
 
 
@@ -58,31 +75,14 @@ def _leading_factors(C):
     leading block k, W[k-1, :k] = C[:k, :k]^-1 1 and sw[k-1] = 1^T C[:k, :k]^-1 1 (the
     leading blocks of L are the Cholesky factors of the leading blocks of C)."""
     m = C.shape[0]
-    L = np.zeros((m, m))
-    for j in range(m):
-        s = C[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        L[j, j] = np.sqrt(s)
-        for i in range(j + 1, m):
-            s = C[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
+    L = C.copy()
+    _cholesky(L, m)
     W = np.zeros((m, m))
     sw = np.zeros(m)
+    ones = np.ones(m)
     y = np.empty(m)
     for kk in range(1, m + 1):
-        for i in range(kk):
-            s = 1.0
-            for k in range(i):
-                s -= L[i, k] * y[k]
-            y[i] = s / L[i, i]
-        for i in range(kk - 1, -1, -1):
-            s = y[i]
-            for k in range(i + 1, kk):
-                s -= L[k, i] * W[kk - 1, k]
-            W[kk - 1, i] = s / L[i, i]
+        _forward_backward(L, ones, kk, y, W[kk - 1])
         acc = 0.0
         for i in range(kk):
             acc += W[kk - 1, i]
@@ -99,17 +99,10 @@ def _solve_leading(L, W, sw, c0, kappa, q, k, x):
         x[i] = 0.0
     if k == 0:
         return
-    y = np.empty(k)
+    b = np.empty(k)
     for i in range(k):
-        s = -q[i]
-        for j in range(i):
-            s -= L[i, j] * y[j]
-        y[i] = s / L[i, i]
-    for i in range(k - 1, -1, -1):
-        s = y[i]
-        for j in range(i + 1, k):
-            s -= L[j, i] * x[j]
-        x[i] = s / L[i, i]
+        b[i] = -q[i]
+    _forward_backward(L, b, k, np.empty(k), x)
     r = kappa / c0
     acc = 0.0
     for i in range(k):
