@@ -8,6 +8,7 @@ normal lot file (specimen, lot, operator stored in it).
 from __future__ import annotations
 
 import json
+import zlib
 from pathlib import Path
 
 import pytest
@@ -249,12 +250,16 @@ def test_plan_file_round_trip(tmp_path):
 
 
 def test_attempt_port_gives_each_shot_its_seed():
-    assert _attempt_port("/dev/ttyUSB0", 3, "") == "/dev/ttyUSB0"
-    a = _attempt_port("sim://laser?realtime=0", 0, "")
-    b = _attempt_port("sim://laser?realtime=0", 1, "disconnect=0.1")
-    assert a == "sim://laser?realtime=0&seed=0"
-    assert b == "sim://laser?realtime=0&seed=1&disconnect=0.1"
-    assert _attempt_port("sim://laser?seed=10", 2, "seed=99") == "sim://laser?seed=99"
+    assert _attempt_port("/dev/ttyUSB0", "L/S1_1", "") == "/dev/ttyUSB0"
+    a = _attempt_port("sim://laser?realtime=0", "L/S1_1", "")
+    b = _attempt_port("sim://laser?realtime=0", "L/S1_2", "disconnect=0.1")
+    assert a == f"sim://laser?realtime=0&seed={zlib.crc32(b'L/S1_1')}"
+    assert b == f"sim://laser?realtime=0&seed={zlib.crc32(b'L/S1_2')}&disconnect=0.1"
+    c = _attempt_port("sim://laser?seed=10", "M/S1_1", "")  # another lot: other samples
+    assert c == f"sim://laser?seed={10 + zlib.crc32(b'M/S1_1')}"
+    assert _attempt_port("sim://laser?seed=10", "L/S1_1", "seed=99") == "sim://laser?seed=99"
+    with pytest.raises(LabqcError, match="not an integer"):
+        _attempt_port("sim://laser?seed=x", "L/S1_1", "")
 
 
 def test_shot_verdict_rules():
@@ -270,3 +275,27 @@ def test_shot_verdict_rules():
     assert v == "REPEAT" and why == ["S1_2.h5: excluded: impact velocity V = 0.2 m/s ..."]
     assert shot_verdict(judged, "S1_3.h5", complete=False) == (
         "FAIL", ["impact S1_3.h5 (specimen S1): peak_g ..."])
+
+
+def test_record_text_shows_what_the_operator_needs():
+    from labqc.station.console import record_text
+
+    shot = {"type": "shot", "file": "/x/lot/S1_2.h5", "specimen": "S1", "shot": 2, "of": 3,
+            "attempt": 2, "verdict": "PASS", "latency_s": 0.4, "reasons": [],
+            "features": {"u_max": {"value": 5.254e-3, "uncertainty": 1.3e-6, "unit": "m"}},
+            "parameters": {"tau": {"value": 0.75, "interval": [0.68, 0.83], "unit": "s"}},
+            "verification": {"passed": True, "failed": []}, "specimen_status": "incomplete",
+            "specimen_reasons": ["specimen S1: 2 valid impact(s); the spec requires 3"],
+            "specimen_complete": False, "warnings": [], "recording": None}
+    text = record_text(shot)
+    assert text.splitlines()[0].startswith("PASS       S1_2.h5  specimen S1 shot 2/3")
+    assert "u_max 5.254 ± 0.0013 mm" in text and "tau 750 ms [680 ms .. 830 ms]" in text
+    assert "so far: nothing out of spec (2 of 3 shots)" in text and "verified" in text
+    bad = dict(shot, specimen_status="fail", specimen_reasons=[
+        "specimen S1: restitution = 0.49 is above the maximum 0.47 (band [0.4, 0.47])"])
+    assert "so far: FAIL\n    specimen S1: restitution = 0.49" in record_text(bad)
+    rep = dict(shot, verdict="REPEAT", file=None, shot=None, features={}, parameters={},
+               reasons=["S1_2.h5: no file: rig not ready: ... INTERLOCK OPEN"])
+    text = record_text(rep)
+    assert "S1_2 (no file)" in text and "INTERLOCK OPEN" in text
+    assert "-> repeat this shot" in text

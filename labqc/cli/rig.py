@@ -50,8 +50,9 @@ def rig_cmd(
     """Run a lot at the rig: per shot fire, record, analyse, identify, verify, check the
     spec's bands and print the verdict; finally the lot verdict as labqc qc gives it.
 
-    Exit status 0 (the session ran, whatever the verdicts), 1 bad input, 130 Ctrl-C (the
-    lot state is kept: run the same command again to resume)."""
+    Exit status 0 (the session ran, whatever the verdicts), 1 bad input, 130 Ctrl-C (143
+    SIGTERM, 129 SIGHUP during a shot; the lot state is kept: run the same command again to
+    resume)."""
     import sys
     from pathlib import Path
 
@@ -81,8 +82,9 @@ def rig_cmd(
                                        refine=refine), out)
     try:
         session.run()
-    except KeyboardInterrupt:
-        sys.exit(130)  # SystemExit passes the error wrapper; the session said what is kept
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP during a shot
+        # SystemExit passes the error wrapper; the session has said what is kept
+        sys.exit(128 + int(getattr(exc, "signum", 2)))
 
 
 def register(app: typer.Typer) -> None:

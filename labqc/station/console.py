@@ -50,6 +50,19 @@ def _parameters(params: dict[str, Any]) -> str:
     return "  ".join(parts)
 
 
+def _so_far(rec: dict[str, Any]) -> list[str]:
+    """The specimen before its last shot: missing shots are expected, anything else is
+    shown (a band already failing on the shots so far, an identification that failed)."""
+    sid, status = rec["specimen"], rec["specimen_status"]
+    others = [r for r in rec.get("specimen_reasons") or ()
+              if not (r.startswith(f"specimen {sid}: ") and "valid impact(s); the spec "
+                      "requires" in r)]
+    if status == "pass" or (status == "incomplete" and not others):
+        return [f"  specimen {sid} so far: nothing out of spec ({rec['shot'] or 0} of "
+                f"{rec['of']} shots)"]
+    return [f"  specimen {sid} so far: {status.upper()}"] + [f"    {r}" for r in others]
+
+
 def record_text(rec: dict[str, Any]) -> str:
     """The compact text of one record (shot, refinement or lot)."""
     kind = rec.get("type")
@@ -76,7 +89,7 @@ def record_text(rec: dict[str, Any]) -> str:
                                          f"  verification FAILED ({', '.join(ver['failed'])})")
             lines.append(f"  identified {params}{vt}")
         if rec.get("specimen_status") and not rec.get("specimen_complete"):
-            lines.append(f"  specimen {rec['specimen']} so far: {rec['specimen_status'].upper()}")
+            lines.extend(_so_far(rec))
         for r in rec.get("reasons") or ():
             lines.append(f"  reason     {r}")
         for w in rec.get("warnings") or ():

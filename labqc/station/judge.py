@@ -160,12 +160,12 @@ def specimen_verdict(lot_dir: str | Path, spec, specimen: str, files: list[str],
 
 
 def lot_verdict(lot_dir: str | Path, spec, *, lot_id: str, operator: str,
-                library: str | None = None):
-    """``labqc qc``'s evaluation of the lot folder (no register, no report): a
-    :class:`labqc.qc.LotResult`."""
+                refine: bool | None = None, library: str | None = None):
+    """``labqc qc``'s evaluation of the lot folder (no register, no report; ``refine`` as
+    ``qc --refine/--no-refine``): a :class:`labqc.qc.LotResult`."""
     with _analysis_cache():
         return evaluate_lot(lot_dir, spec, workers=1, lot_id=lot_id,
-                            operator=operator or None, library=library)
+                            operator=operator or None, refine=refine, library=library)
 
 
 def shot_verdict(judged: dict[str, Any], file: str, complete: bool) -> tuple[str, list[str]]:

@@ -90,20 +90,23 @@ class SessionConfig:
     library: str | None = None
 
 
-def _attempt_port(port: str, attempt_index: int, extra: str) -> str:
-    """The port for one attempt: ``sim://`` gets its own seed (``seed`` + attempt index, so
-    two shots never hold the same samples) and the plan's rehearsal options."""
+def _attempt_port(port: str, attempt: str, extra: str) -> str:
+    """The port for one attempt: ``sim://`` gets its own seed (the given ``seed``, default 0,
+    plus a CRC-32 of ``attempt`` = ``"<lot>/<specimen>_<n>"``, so no two shots of any lots
+    hold the same samples) and the plan's rehearsal options ``extra``."""
     if not port.startswith("sim://"):
         return port
+    import zlib
     from urllib.parse import parse_qsl, urlencode
 
     base, _, query = port.partition("?")
-    items = parse_qsl(query, keep_blank_values=True)
-    opts = dict(items)
-    seed = int(opts.get("seed", 0)) + attempt_index
-    opts["seed"] = str(seed)
-    for k, v in parse_qsl(extra, keep_blank_values=True):
-        opts[k] = v
+    opts = dict(parse_qsl(query, keep_blank_values=True))
+    try:
+        seed = int(opts.get("seed", 0))
+    except ValueError:
+        raise LabqcError(f"--port {port}: seed={opts['seed']!r} is not an integer") from None
+    opts["seed"] = str((seed + zlib.crc32(attempt.encode())) % 2**32)
+    opts.update(parse_qsl(extra, keep_blank_values=True))
     return f"{base}?{urlencode(opts, safe='/:.')}"
 
 
@@ -232,7 +235,6 @@ class RigSession:
 
     def run(self) -> dict[str, Any]:
         """Fire the plan (asking the operator in interactive mode), then judge the lot."""
-        n_index = len(self.state.attempts)
         try:
             self.warm_up()
             while not self.state.finished:
@@ -257,8 +259,7 @@ class RigSession:
                         sid = self.current()
                         if sid is None:
                             break
-                att = self.shoot(sid, n_index)
-                n_index += 1
+                att = self.shoot(sid)
                 if not self.plan.interactive and att.verdict == "REPEAT":
                     self._plan_repeat(att)
                 self._collect(block=False)
@@ -340,7 +341,7 @@ class RigSession:
         return True
 
     # ------------------------------------------------------------------ one shot
-    def shoot(self, sid: str, index: int) -> Attempt:
+    def shoot(self, sid: str) -> Attempt:
         """Fire, record and judge one shot of specimen ``sid``; never raises for a fault of
         the shot (it is marked and reported), only for Ctrl-C."""
         n = self.state.next_n(sid)
@@ -349,7 +350,8 @@ class RigSession:
         self.state.attempts.append(att)
         self.state.save()
         path = self.lot_dir / name
-        port = _attempt_port(self.cfg.port, index, self.plan.sim.get(f"{sid}_{n}", ""))
+        port = _attempt_port(self.cfg.port, f"{self.plan.lot}/{sid}_{n}",
+                             self.plan.sim.get(f"{sid}_{n}", ""))
         show, done = self.out.live()
         last = {"t": None}
 
@@ -477,7 +479,8 @@ class RigSession:
         self.out.status(f"lot {self.plan.lot}: judging the folder {self.lot_dir} as labqc qc ...")
         t0 = time.perf_counter()
         res = lot_verdict(self.lot_dir, self.spec, lot_id=self.plan.lot,
-                          operator=self.plan.operator, library=self.cfg.library)
+                          operator=self.plan.operator, refine=self.cfg.refine,
+                          library=self.cfg.library)
         self.state.finished = self.current() is None
         self.state.save()
         excluded = [{"file": f"{EXCLUDED_DIR}/{a.file}", "why": a.excluded_why}
