@@ -21,6 +21,7 @@ __all__ = ["DRIVERS", "driver_for", "register", "unregister", "known_models"]
 #: Sensor model pattern -> driver class (or ``"module:Class"``). A new sensor adds one line.
 DRIVERS: dict[str, type | str] = {
     "ILD1420-*": "drivers.optoncdt.ild1420:ILD1420",
+    "ILD2300-*": "drivers.optoncdt.ild2300:ILD2300",
 }
 
 

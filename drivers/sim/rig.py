@@ -8,6 +8,8 @@ optional; SI units):
                    friction, impactor profile, nominal velocity, sensor model, measuring
                    range, sign/offset/scale, surface position, and the specimen (thickness,
                    radius, nu, base) -- the simulated rig simulates what the rig file says
+                   (its ``[sensor] model`` picks the twin: ``ILD2300-*`` an ILD2300, else an
+                   ILD1420)
 ``v``              impact velocity [m/s] (the rig file's nominal ``V_m_s``)
 ``foam``           material model for ``labqc.materials.material`` (``SRKV``); any other
                    unknown numeric option is a material parameter (``E_inf=165e3&gamma=0.97``)
@@ -30,7 +32,9 @@ optional; SI units):
 ``garbage``        chance per block that 1..8 random bytes follow it
 ``lose``           chance per block that it is lost on the line (counter gap)
 ``disconnect``     the line dies this many seconds after FIRE
-``strict``         1: MEASRATE accepts only the ILD1420 rates (0.25 0.5 1 2 4 kHz)
+``strict``         1: MEASRATE accepts only the sensor's rates (ILD1420: 0.25 0.5 1 2 4 kHz,
+                   default 0; ILD2300: 1.5 2.5 5 10 20 30 49 kHz and 691.2/921.6 kBd,
+                   default 1)
 ``interlock``      ``open`` simulates an open safety guard (ARM refused)
 ``id``             share key (default: the query itself)
 =================  ===========================================================================
@@ -42,12 +46,14 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
+from fnmatch import fnmatchcase
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
 import numpy as np
 
-from drivers.optoncdt.codec import RAW_MAX, m_to_counts
+from drivers.optoncdt.codec import m_to_counts
+from drivers.sim.ild2300 import ILD2300Emulator
 from drivers.sim.launcher import LauncherEmulator
 from drivers.sim.physics import CONTACT_FUNCTIONS, RigPhysics, Trajectory
 from drivers.sim.sensor import Faults, MeasurementSource, SensorEmulator
@@ -196,7 +202,9 @@ class _RigSource(MeasurementSource):
         if rig.noise > 0:
             d = d + rig.rng.normal(0.0, rig.noise, size=d.shape)
         counts = m_to_counts(d, s.measuring_range)
-        dist = np.where(counts < 0, 262077, np.where(counts > RAW_MAX, 262078, counts))
+        # beyond the sensor's last count: "peak after the measuring range"
+        dist = np.where(counts < 0, 262077, np.where(counts > rig.sensor.raw_max, 262078,
+                                                     counts))
         p = rig.config.get("dropout", 0.0)
         if p > 0:
             L = rig.config.get("dropout_len", 3)
@@ -263,12 +271,16 @@ class SimRig:
             "Hardware-rev": "00",
             "Boot-version": "000.000",
         }
-        self.sensor = SensorEmulator(
-            self.source, info, baudrate=config.get("baud", 921600),
-            faults=Faults(garbage=config.get("garbage", 0.0), lose=config.get("lose", 0.0)),
-            rng=self.rng,
-            known_rates_hz=ILD1420_RATES_HZ if config.get("strict", 0) else None,
-        )
+        common = dict(baudrate=config.get("baud", 921600), rng=self.rng,
+                      faults=Faults(garbage=config.get("garbage", 0.0),
+                                    lose=config.get("lose", 0.0)))
+        if fnmatchcase(cal.sensor.model.upper(), "ILD2300-*"):
+            self.sensor = ILD2300Emulator(self.source, info, strict=config.get("strict", 1),
+                                          **common)
+        else:
+            self.sensor = SensorEmulator(
+                self.source, info, **common,
+                known_rates_hz=ILD1420_RATES_HZ if config.get("strict", 0) else None)
         self.launcher = LauncherEmulator(
             self._fire, self.source.now,
             interlock_closed=config.get("interlock", "closed") != "open",

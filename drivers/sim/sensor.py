@@ -91,6 +91,13 @@ class SensorEmulator:
         Seconds between a command and its reply (measurements keep streaming meanwhile).
     """
 
+    #: additional outputs in block order (as ``GETOUTINFO_RS422`` reports them) and how many
+    #: 3-byte values each takes; bits a byte costs on the line; the largest distance count
+    output_order: tuple[str, ...] = OUTPUT_ORDER
+    words: dict[str, int] = _WORDS
+    line_bits_per_byte: float = 10.0  # 8N1
+    raw_max: int = 65520
+
     def __init__(self, source: MeasurementSource, info: dict[str, str], *, baudrate: int = 921600,
                  faults: Faults = Faults(), rng: np.random.Generator | None = None,
                  reply_delay: float = 0.002, known_rates_hz: tuple[float, ...] | None = None):
@@ -131,11 +138,11 @@ class SensorEmulator:
 
     @property
     def width(self) -> int:
-        return 1 + sum(_WORDS[n] for n in self.order)
+        return 1 + sum(self.words[n] for n in self.order)
 
     @property
     def order(self) -> list[str]:
-        return [n for n in OUTPUT_ORDER if n in self.outadd]
+        return [n for n in self.output_order if n in self.outadd]
 
     # ------------------------------------------------------------------ commands
     def write(self, data: bytes) -> None:
@@ -215,7 +222,7 @@ class SensorEmulator:
         if names == ["NONE"]:
             self.outadd = []
             return ""
-        bad = [n for n in names if n not in _WORDS]
+        bad = [n for n in names if n not in self.words]
         if bad:
             raise _Refused(f"E210 Wrong parameter {bad[0]}")
         self.outadd = names
@@ -337,32 +344,12 @@ class SensorEmulator:
         if n <= 0:
             return
         vals = self.source.values(k0, k1)
-        cols = [np.asarray(vals["dist"], dtype=np.int64)]
         ks = np.arange(k0, k1, dtype=np.int64)
-        for name in self.order:
-            if name == "COUNTER":
-                c = vals.get("counter")
-                cols.append(c if c is not None else (ks - self.counter_offset) % (1 << 18))
-            elif name == "TIMESTAMP":
-                ts = vals.get("timestamp")
-                if ts is None:
-                    t = self.source.time_of(ks) - self.t_offset
-                    ts = np.rint(t * 1e5).astype(np.int64) % (1 << 32)
-                ts = np.asarray(ts, dtype=np.int64)
-                cols += [ts & 0xFFFF, (ts >> 16) & 0xFFFF]
-            elif name == "DIST_RAW":
-                cols.append(np.minimum(cols[0], 65535))
-            elif name == "SHUTTER":
-                cols.append(np.full(n, 2000))
-            elif name == "INTENSITY":
-                cols.append(np.where(cols[0] > 65520, 0, 60000))
-            elif name == "STATE":
-                cols.append(np.zeros(n, dtype=np.int64))
-        block = np.stack(cols, axis=1)
+        block = np.stack(self._columns(vals, ks), axis=1)
         keep = np.ones(n, dtype=bool)
-        # baud limit: 10 bits per byte on the line
+        # baud limit: line_bits_per_byte bits per byte on the line
         bytes_per_block = 3 * block.shape[1]
-        cap = self.baudrate / 10.0 / self.source.rate  # bytes per measurement period
+        cap = self.baudrate / self.line_bits_per_byte / self.source.rate  # bytes per period
         if cap < bytes_per_block:
             budget = self._budget + cap * np.arange(1, n + 1)
             sent = np.floor(budget / bytes_per_block)
@@ -398,6 +385,32 @@ class SensorEmulator:
         if counted:
             self.remaining -= n
         self.k = k1
+
+    def _columns(self, vals: dict[str, np.ndarray], ks: np.ndarray) -> list[np.ndarray]:
+        """The values of measurements ``ks``: the distance, then each additional output in
+        block order (one array per 3-byte value)."""
+        n = ks.size
+        cols = [np.asarray(vals["dist"], dtype=np.int64)]
+        for name in self.order:
+            if name == "COUNTER":
+                c = vals.get("counter")
+                cols.append(c if c is not None else (ks - self.counter_offset) % (1 << 18))
+            elif name == "TIMESTAMP":
+                ts = vals.get("timestamp")
+                if ts is None:
+                    t = self.source.time_of(ks) - self.t_offset
+                    ts = np.rint(t * 1e5).astype(np.int64) % (1 << 32)
+                ts = np.asarray(ts, dtype=np.int64)
+                cols += [ts & 0xFFFF, (ts >> 16) & 0xFFFF]
+            elif name == "DIST_RAW":
+                cols.append(np.minimum(cols[0], 65535))
+            elif name == "SHUTTER":
+                cols.append(np.full(n, 2000))
+            elif name == "INTENSITY":
+                cols.append(np.where(cols[0] > 65520, 0, 60000))
+            elif name == "STATE":
+                cols.append(np.zeros(n, dtype=np.int64))
+        return cols
 
     def take(self, size: int) -> bytes:
         """Hand out up to ``size`` bytes of the output buffer."""
