@@ -6,6 +6,7 @@ extra (``pip install 'labqc[bluesky]'``)."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +30,7 @@ from labqc.rig import reference_rig  # noqa: E402
 SIM = "sim://laser?realtime=0&contact=hertz&foam=ELASTIC&E=165e3"
 MR = 0.05  # the reference rig's ILD1420-50 [m]
 STEP = 1.02 * MR / 65520  # one count [m] (the manual's scaling), 0.78 µm
+HIGHSPEED = Path(__file__).resolve().parent.parent / "calibration" / "rig-highspeed.toml"
 
 
 def _run(plan):
@@ -109,6 +111,19 @@ def test_triggered_read_averages_noise_down():
     assert got["laser_n_valid"] == n
     assert got["laser_spread"] == pytest.approx(sigma, rel=0.2)
     assert abs(got["laser_sled_position"] - rest) <= 5 * sigma / math.sqrt(n) + STEP
+
+
+def test_the_rig_files_sensor_picks_the_driver():
+    """rig-highspeed.toml names an ILD2300-50: the device reads it at the file's 10 kHz."""
+    laser = LaserPosition(f"{SIM}&noise=0&rest=0.0153&id=oph-2300", rig=HIGHSPEED,
+                          n_average=50, name="fast")
+    docs = _run(count([laser], num=1))
+    (desc,) = _of(docs, "descriptor")
+    conf = desc["configuration"]["fast"]["data"]
+    assert (conf["fast_model"], conf["fast_rate"]) == ("ILD2300-50", 10000.0)
+    assert desc["data_keys"]["fast_sled_position"]["precision"] == 7
+    (ev,) = _of(docs, "event")
+    assert abs(ev["data"]["fast_sled_position"] - 0.0153) <= STEP
 
 
 def test_fly_one_shot_events_are_the_trace_samples(tmp_path):

@@ -1,11 +1,13 @@
-"""Both drivers under PyMeasure: ``pymeasure.test.expected_protocol`` byte for byte (the
-exchanges of tests/test_drivers_ild1420.py and tests/test_drivers_launcher.py), the
-adapter shim on its own, the instruments on PyMeasure's ``SerialAdapter`` against the
-simulated rig, and the base install's fallback (``drivers.testing.ExpectedPort``) against
-PyMeasure's rules. Tests marked ``needs_pymeasure`` are skipped without the extra
-(``pip install 'labqc[pymeasure]'``)."""
+"""The drivers under PyMeasure: ``pymeasure.test.expected_protocol`` byte for byte (the
+exchanges of tests/test_drivers_ild1420.py, tests/test_drivers_ild2300.py and
+tests/test_drivers_launcher.py), the adapter shim on its own, the instruments on
+PyMeasure's ``SerialAdapter`` against the simulated rig, and the base install's fallback
+(``drivers.testing.ExpectedPort``) against PyMeasure's rules. Tests marked
+``needs_pymeasure`` are skipped without the extra (``pip install 'labqc[pymeasure]'``)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,13 +20,19 @@ from drivers.optoncdt.ild1420 import ILD1420
 from drivers.sensor import Sensor, missing_members
 from drivers.testing import ExpectedPort
 from tests.test_drivers_ild1420 import INFO
+from tests.test_drivers_ild2300 import FRAMES as FRAMES_2300
+from tests.test_drivers_ild2300 import INFO as INFO_2300
 
 try:
     from pymeasure.adapters import ProtocolAdapter, SerialAdapter
     from pymeasure.instruments import Instrument
     from pymeasure.test import expected_protocol
 
-    from drivers.frameworks.pymeasure import ILD1420Instrument, LauncherInstrument
+    from drivers.frameworks.pymeasure import (
+        ILD1420Instrument,
+        ILD2300Instrument,
+        LauncherInstrument,
+    )
 except ImportError:
     HAVE_PYMEASURE = False
 else:
@@ -35,6 +43,7 @@ needs_pymeasure = pytest.mark.skipif(not HAVE_PYMEASURE, reason="needs the pymea
 
 CRLF = b"\r\n"
 FAST = "realtime=0&contact=hertz"
+HIGHSPEED = Path(__file__).resolve().parent.parent / "calibration" / "rig-highspeed.toml"
 
 
 def _blocks(counter0, n, dist=30000):
@@ -177,6 +186,63 @@ def test_a_wrong_command_is_caught_by_pymeasure():
                                                    (b"TRIGGERSW" + CRLF, b"->")],
                                reply_timeout=0.2) as s:
             s.reset_counter()
+
+
+# ------------------------------------------------------------------ ILD2300, byte for byte
+LINE = {"baudrate": 921600}  # the line speed the ILD2300 driver sizes its blocks by
+
+
+@needs_pymeasure
+def test_ild2300_identify_byte_exact():
+    with expected_protocol(ILD2300Instrument, [(b"ECHO OFF" + CRLF, b"->"),
+                                               (b"TRIGGER SOFTWARE" + CRLF, b"->"),
+                                               (b"GETINFO" + CRLF, INFO_2300)],
+                           connection_attributes=LINE, reply_timeout=0.2) as s:
+        info = s.identify()
+    assert (info.model, info.serial, info.measuring_range) == ("ILD2300-50", "11110001", 0.05)
+
+
+@needs_pymeasure
+@pytest.mark.parametrize("value,frame", FRAMES_2300)
+def test_ild2300_manual_frames_as_device_messages(value, frame):
+    with expected_protocol(ILD2300Instrument, [(None, frame)], connection_attributes=LINE,
+                           reply_timeout=0.2) as s:
+        assert s.read_samples(timeout=0.05).counts.tolist() == [value]
+
+
+@needs_pymeasure
+def test_ild2300_configure_keeps_what_fits_the_line():
+    """BR > 33 * rate * values: at 10 kHz on 921.6 kBd the timestamp is left out."""
+    with expected_protocol(
+            ILD2300Instrument,
+            [(b"MEASRATE 10" + CRLF, b"->"), (b"OUTADD_RS422 COUNTER" + CRLF, b"->"),
+             (b"GETOUTINFO_RS422" + CRLF, b"GETOUTINFO_RS422 DIST1 COUNTER\r\n->")],
+            connection_attributes=LINE, reply_timeout=0.2) as s:
+        assert s.configure(rate_hz=10000.0, outputs=("COUNTER", "TIMESTAMP")) == [
+            "DIST1", "COUNTER"]
+    assert any("TIMESTAMP" in w for w in s.warnings)
+
+
+@needs_pymeasure
+def test_ild2300_settings_replies_and_stream_sequence():
+    with expected_protocol(
+            ILD2300Instrument,
+            [(b"MEASRATE 49" + CRLF, b"->"), (b"MEASRATE" + CRLF, b"MEASRATE 49\r\n->"),
+             (b"MEASRATE 10" + CRLF, b"E32 Timeout\r\n->"),
+             (b"TRIGGER" + CRLF, b"TRIGGER ok\r\nTRIGGER SOFTWARE\r\n->"),
+             (b"TRIGGER SOFTWARE" + CRLF, b"->"), (b"TRIGGERCOUNT 16383" + CRLF, b"->"),
+             (b"OUTPUT RS422" + CRLF, b"W12 some warning\r\n->"), (b"TRIGGERSW" + CRLF, b"->"),
+             (b"TRIGGERCOUNT 0" + CRLF, b"->")],
+            connection_attributes=LINE, reply_timeout=0.2) as s:
+        s.measrate = 49140.0
+        assert s.measrate == 49140.0
+        with pytest.raises(DeviceCommandError) as exc:
+            s.measrate = 10000.0
+        assert exc.value.code == "E32"
+        assert s.trigger == "SOFTWARE", "echo 'TRIGGER ok' stripped"
+        s.start_stream("software")
+        s.stop_stream()
+    assert s.warnings == ["OUTPUT RS422: W12 some warning"]
 
 
 # ------------------------------------------------------------------ launcher, byte for byte
@@ -322,6 +388,21 @@ def test_instruments_on_a_serial_adapter_record_from_the_simulated_rig():
         ln.arm()
         assert ln.fire() >= 0
         assert ln.status().shots == 1
+
+
+@needs_pymeasure
+def test_ild2300_instrument_streams_10_khz_from_its_simulated_twin():
+    with ILD2300Instrument(f"sim://laser?{FAST}&id=pm-2300&calib={HIGHSPEED}") as s:
+        assert s.identify().model == "ILD2300-50"
+        assert s.configure(rate_hz=10000.0) == ["DIST1", "COUNTER"]
+        assert s.warnings == ["left out TIMESTAMP: 3 values at 10000 Hz do not fit 921.6 kBd"]
+        s.start_stream("software")
+        got = s.read_samples(timeout=0.5)
+        s.stop_stream()
+    assert got.n > 10
+    np.testing.assert_array_equal(np.diff(got.counter.astype(np.int64)), 1)
+    with pytest.raises(DriverError, match="691200 or 921600 Bd"):
+        ILD2300Instrument(f"sim://laser?{FAST}&calib={HIGHSPEED}", baudrate=115200)
 
 
 # ------------------------------------------------------------------ the base install's fallback

@@ -1,8 +1,9 @@
-"""PyMeasure ``Instrument`` classes for the ILD1420 sensor and the sled launcher
+"""PyMeasure ``Instrument`` classes for the ILD1420 and ILD2300 sensors and the sled launcher
 (``pip install 'labqc[pymeasure]'``).
 
 Each class *is* the labqc driver (every command, setting and streaming method of
-:class:`drivers.optoncdt.ild1420.ILD1420` / :class:`drivers.launcher.Launcher`) and a
+:class:`drivers.optoncdt.ild1420.ILD1420`, :class:`drivers.optoncdt.ild2300.ILD2300`,
+:class:`drivers.launcher.Launcher`) and a
 PyMeasure :class:`~pymeasure.instruments.Instrument` (``name``, ``adapter``, ``shutdown``,
 ``id``, context manager), so it can be used in PyMeasure procedures and tested with
 ``pymeasure.test.expected_protocol``::
@@ -36,8 +37,9 @@ from drivers.errors import DriverError
 from drivers.frameworks.adapters import as_port
 from drivers.launcher import Launcher
 from drivers.optoncdt.ild1420 import _DEFAULT_BAUD, ILD1420
+from drivers.optoncdt.ild2300 import ILD2300, _baud_check
 
-__all__ = ["ILD1420Instrument", "LauncherInstrument", "serial_adapter"]
+__all__ = ["ILD1420Instrument", "ILD2300Instrument", "LauncherInstrument", "serial_adapter"]
 
 
 def serial_adapter(port: Any, *, baudrate: int) -> Any:
@@ -119,6 +121,24 @@ class ILD1420Instrument(_OnAdapter, ILD1420, Instrument):
         """``"<Name>,<Serial>"`` from ``GETINFO``."""
         info = self.get_info()
         return f"{info['Name']},{info.get('Serial', '')}"
+
+
+class ILD2300Instrument(ILD1420Instrument, ILD2300):
+    """The ILD2300 driver as a PyMeasure instrument (the ILD2300's members win over the
+    ILD1420's: it is the driver's subclass).
+
+    Parameters as :class:`ILD1420Instrument`; ``baudrate`` [Bd] one of the driver's
+    ``BAUD_RATES`` (921600 by default). Under ``expected_protocol`` give the line speed the
+    driver sizes its blocks by: ``connection_attributes={"baudrate": 921600}``.
+    """
+
+    _driver = ILD2300
+
+    def __init__(self, adapter: Any, name: str = "optoNCDT ILD2300", *,
+                 baudrate: int = _DEFAULT_BAUD, **kwargs):
+        if isinstance(adapter, str):
+            _baud_check(baudrate)  # the driver's rule, before the port is opened
+        super().__init__(adapter, name, baudrate=baudrate, **kwargs)
 
 
 class LauncherInstrument(_OnAdapter, Launcher, Instrument):
