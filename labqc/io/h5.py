@@ -1,19 +1,23 @@
-"""The labqc trace file (HDF5), format version 1: writer, incremental writer, reader.
+"""The labqc trace file (HDF5/NeXus), format version 2: writer, incremental writer, reader.
 
-The schema is documented in ``docs/trace-format.md``. In short: ``/time`` [s], ``/position``
-[m] (NaN where invalid), ``/valid`` (uint8), ``/raw/distance`` (sensor counts), optional
-``/raw/counter`` and ``/raw/timestamp``, ``/faults`` (JSON lines), groups ``/sensor``,
-``/calibration``, ``/launcher``, ``/simulation`` holding attributes, and root attributes for
-status, provenance and context.
+The schema is documented in ``docs/trace-format.md``. In short: a NeXus tree
+(:mod:`labqc.io.nexus`) whose ``/entry/data`` (NXdata) holds ``time`` [s], ``position`` [m]
+(NaN where invalid), ``valid`` (uint8) and the raw sensor columns ``raw_distance`` (counts),
+optional ``raw_counter`` and ``raw_timestamp``; ``/entry/faults`` (JSON lines); the sensor,
+launcher and calibration in ``/entry/instrument``, the simulated truth in
+``/entry/simulation`` (their labqc attributes as the version-1 groups had them), and root
+attributes for status, provenance and context. The readers also take version 1 (the same
+items at the root: ``/time``, ``/raw/distance``, ``/sensor``, ...).
 
 The incremental :class:`TraceWriter` writes chunked, resizable datasets in HDF5's
 single-writer/multiple-reader (SWMR) mode and flushes after every append, so a crash or a
 disconnect keeps everything recorded so far in a readable file; the root attribute ``status``
 stays ``"recording"`` until :meth:`TraceWriter.finish` sets ``"complete"`` or
 ``"incomplete"`` -- in place, still in SWMR mode: the file is never reopened, so a kill at
-any point leaves every flushed sample readable. A file whose writer was killed while it had
-the file open outside SWMR mode (older labqc versions, in their final reopen) is read from an
-in-memory copy with HDF5's status flags cleared, and says so.
+any point leaves every flushed sample readable. Once finished and closed, the file is
+rewritten with compressed chunks (:mod:`labqc.io.repack`). A file whose writer was killed
+while it had the file open outside SWMR mode (older labqc versions, in their final reopen) is
+read from an in-memory copy with HDF5's status flags cleared, and says so.
 """
 
 from __future__ import annotations
