@@ -12,6 +12,17 @@ then one :func:`labqc.qc.run_qc` with the PDF report for the cost of the outputs
 
 Run: ``python benchmarks/qc.py [--specimens 6] [--repeats 3] [--refine-repeats 1]``
 (about 3 minutes with refinement). Results: printed and ``benchmarks/results/qc.md``.
+
+``python benchmarks/qc.py --scale [--repeats 3] [--big-specimens 100]`` (about 15 minutes):
+``labqc qc`` at production scale (issue 17). Lots: the demo lot (``labqc demo``'s 9 shots
+through the simulated rig) and a synthetic 300-trace lot (100 specimens x 3 impacts, SRKV on
+100 mm blocks with a few per cent of scatter, :mod:`labqc.qc.synthetic`), both with the
+example spec (identification + verification; ``specimens`` set to the lot's). Backends: in
+this process (1 worker), 2 local worker processes, and a 2-worker Dask cluster (processes,
+one thread each) that the script starts on 127.0.0.1. Timed: :func:`labqc.qc.run_qc` wall
+time without and with the PDF report (register off), after one warm-up run per backend;
+demo lot: median of ``--repeats``; 300-trace lot: one run each. Results: printed and
+``benchmarks/results/qc-scale.md``.
 """
 
 from __future__ import annotations
@@ -25,7 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.append(str(ROOT / "benchmarks"))  # after the packages: benchmarks/drivers.py
 
 from _machine import machine  # noqa: E402
 
@@ -53,23 +64,98 @@ def _time(fn, repeats: int):
     return statistics.median(ts), ts[0], ts[-1], runs[(len(runs) - 1) // 2][1]
 
 
+def _bench_foams(n: int) -> dict[str, dict[str, float]]:
+    """``n`` specimens of the SRKV foam with a few per cent of scatter between them."""
+    return {f"S{k + 1}": {"E_inf": 165e3 * (1 + 0.01 * ((k % 3) - 1)),
+                          "gamma": 0.97 + 0.001 * ((k % 5) - 2),
+                          "tau": 0.76 * (1 + 0.03 * ((k % 4) - 1.5))} for k in range(n)}
+
+
+def scale(args) -> None:
+    """The production-scale matrix: lots x backends x with/without PDF (module docstring)."""
+    from distributed import LocalCluster
+
+    from labqc.qc.demo import DEMO_SPEC_TOML, run_demo
+
+    info = machine("scipy", "numba", "h5py", "matplotlib", "distributed")
+    print(info)
+    tmp = Path(tempfile.mkdtemp(prefix="labqc-bench-qc-scale-"))
+    t0 = time.perf_counter()
+    demo = run_demo(tmp / "demo", workers=2)  # also warms numba caches and the FE matrices
+    print(f"demo lot made in {time.perf_counter() - t0:.1f} s")
+    t0 = time.perf_counter()
+    files = write_synthetic_lot(tmp / "big", _bench_foams(args.big_specimens), thickness=0.1,
+                                lot_id="BIG")
+    t_write = time.perf_counter() - t0
+    print(f"{len(files)}-trace lot written in {t_write:.1f} s")
+    lots = [("demo", demo.lot, parse_spec(DEMO_SPEC_TOML, source="sylomer-sr110d.toml"),
+             len(demo.traces), args.repeats),
+            (f"synthetic {len(files)}", tmp / "big", parse_spec(
+                DEMO_SPEC_TOML.replace("specimens = 3", f"specimens = {args.big_specimens}", 1),
+                source=f"sylomer-sr110d.toml, specimens = {args.big_specimens}"), len(files), 1)]
+    rows = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        backends = [("in this process", {"workers": 1}), ("2 local processes", {"workers": 2}),
+                    ("Dask, 2 workers on 127.0.0.1", {"scheduler": cluster.scheduler_address})]
+        for bname, opts in backends:
+            run_qc(demo.lot, lots[0][2], out=tmp / "warm" / "w.pdf", register=None, pdf=False,
+                   **opts)  # warm-up: worker start-up, imports, caches
+            for lname, lot, spec, n, reps in lots:
+                out = {}
+                for pdf in (False, True):
+                    walls, last = [], None
+                    for _ in range(reps):
+                        t0 = time.perf_counter()
+                        last = run_qc(lot, spec, out=tmp / "out" / f"{lname[:4]}.pdf",
+                                      register=None, pdf=pdf, **opts)
+                        walls.append(time.perf_counter() - t0)
+                    out[pdf] = (statistics.median(walls), last)
+                wall0, res0 = out[False]
+                wall1, res1 = out[True]
+                rep = res1.provenance.get("timing", {}).get("report_s", float("nan"))
+                rows.append((lname, n, bname, res0.provenance.get("workers"), wall0, wall1, rep,
+                             rep / (wall1 - rep), n / wall0, res0.verdict))
+                print(f"{lname:<14} {bname:<30} without PDF {wall0:7.2f} s, with PDF "
+                      f"{wall1:7.2f} s (report {rep:6.2f} s = {rep / (wall1 - rep):.2f} x the "
+                      f"rest); {n / wall0:.1f} traces/s; verdict {res0.verdict}")
+    lines = ["# labqc qc at production scale (benchmarks/qc.py --scale)", "", info, "",
+             f"run_qc wall time, register off; after one warm-up run per backend; demo lot: "
+             f"median of {args.repeats}, {lots[1][0]}-trace lot: one run. Writing the "
+             f"synthetic lot (not timed): {t_write:.0f} s.", "",
+             "| lot | traces | backend | workers | without PDF [s] | with PDF [s] | "
+             "report [s] | report / rest | traces/s (no PDF) | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]:.2f} | {r[5]:.2f} | "
+                     f"{r[6]:.2f} | {r[7]:.2f} | {r[8]:.1f} | {r[9]} |")
+    path = ROOT / "benchmarks" / "results" / "qc-scale.md"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"wrote {path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--specimens", type=int, default=6)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--refine-repeats", type=int, default=1)
     ap.add_argument("--no-refine", action="store_true", help="skip the refinement runs")
+    ap.add_argument("--scale", action="store_true",
+                    help="the production-scale matrix instead (demo and 300-trace lots, local "
+                         "1/2 workers and a 2-worker Dask cluster, with and without PDF)")
+    ap.add_argument("--big-specimens", type=int, default=100,
+                    help="specimens of the large synthetic lot (--scale; 3 impacts each)")
     args = ap.parse_args()
+    if args.scale:
+        scale(args)
+        return
     print(machine("scipy", "numba", "h5py", "matplotlib"))
     tmp = Path(tempfile.mkdtemp(prefix="labqc-bench-qc-"))
     lot = tmp / "lot"
-    foams = {}
-    for k in range(args.specimens):  # a few per cent of scatter between specimens
-        foams[f"S{k + 1}"] = {"E_inf": 165e3 * (1 + 0.01 * ((k % 3) - 1)),
-                              "gamma": 0.97 + 0.001 * ((k % 5) - 2),
-                              "tau": 0.76 * (1 + 0.03 * ((k % 4) - 1.5))}
     t0 = time.perf_counter()
-    files = write_synthetic_lot(lot, foams, thickness=0.1, lot_id="BENCH")
+    files = write_synthetic_lot(lot, _bench_foams(args.specimens), thickness=0.1,
+                                lot_id="BENCH")
     print(f"lot: {len(files)} traces ({args.specimens} specimens x 3), written in "
           f"{time.perf_counter() - t0:.1f} s")
     measured, full = _specs()
