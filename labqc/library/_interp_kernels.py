@@ -173,6 +173,83 @@ def _weights(c, S, j, q, w):
 
 
 @njit(cache=True)
+def _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f):
+    """Weights w (n) of the spline through the run of valid nodes (bit k of ``mask``) around
+    interval j, at q: the spline is linear in the node values, so w_k is its value for the
+    unit vector e_k. Returns False (no value) if node j or j+1 is invalid."""
+    n = c.size
+    if not ((mask >> j) & 1 and (mask >> (j + 1)) & 1):
+        return False
+    lo = j
+    while lo > 0 and (mask >> (lo - 1)) & 1:
+        lo -= 1
+    hi = j + 1
+    while hi < n - 1 and (mask >> (hi + 1)) & 1:
+        hi += 1
+    h = c[j + 1] - c[j]
+    t = (q - c[j]) / h
+    for k in range(n):
+        w[k] = 0.0
+        f[k] = 0.0
+    for k in range(lo, hi + 1):
+        f[k] = 1.0
+        _spline_slopes(c, f, lo, hi, s, sub, diag, sup, rhs)
+        w[k] = _hermite(t, h, f[j], f[j + 1], s[j], s[j + 1])
+        f[k] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, rhs, f):
+    """out[m, r] = spline along the axis of F[m, :, r] at q (interval j), for each row m.
+
+    A row whose nodes are all valid uses the full-axis weights ``w_full``; one with invalid
+    nodes (the same for every response r, as the tables store them) uses the weights of its
+    valid run, computed once per query and validity pattern (cache ``wc[mask]``, valid while
+    ``stamp[mask] == qid``); a row whose validity differs between responses is contracted
+    response by response (:func:`_contract`)."""
+    nrow, n, R = F.shape
+    full = (1 << n) - 1
+    for m in range(nrow):
+        mask = 0
+        uniform = True
+        for k in range(n):
+            nan0 = np.isnan(F[m, k, 0])
+            for r in range(1, R):
+                if np.isnan(F[m, k, r]) != nan0:
+                    uniform = False
+            if not nan0:
+                mask |= 1 << k
+        if not uniform:
+            for r in range(R):
+                for k in range(n):
+                    f[k] = F[m, k, r]
+                out[m, r] = _contract(c, f[:n], w_full, j, q, s, sub, diag, sup, rhs)
+            continue
+        if mask == full:
+            for r in range(R):
+                acc = 0.0
+                for k in range(n):
+                    acc += w_full[k] * F[m, k, r]
+                out[m, r] = acc
+            continue
+        if stamp[mask] != qid:
+            stamp[mask] = qid
+            if not _run_weights(c, mask, j, q, wc[mask], s, sub, diag, sup, rhs, f):
+                wc[mask, 0] = np.nan
+        if np.isnan(wc[mask, 0]):
+            for r in range(R):
+                out[m, r] = np.nan
+            continue
+        for r in range(R):
+            acc = 0.0
+            for k in range(n):
+                if (mask >> k) & 1:
+                    acc += wc[mask, k] * F[m, k, r]
+            out[m, r] = acc
+
+
+@njit(cache=True)
 def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
     """Interpolate V (nx, n1, n2, n3, R) with x-slopes Dx at the N queries into out (N, R).
 
@@ -199,6 +276,13 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
     w2 = np.empty(n2)
     w3 = np.empty(n3)
     acc = np.empty(R)
+    # valid-run weights per axis and validity pattern, recomputed once per query
+    wc1 = np.empty((1 << n1, n1))
+    wc2 = np.empty((1 << n2, n2))
+    wc3 = np.empty((1 << n3, n3))
+    st1 = np.full(1 << n1, -1)
+    st2 = np.full(1 << n2, -1)
+    st3 = np.full(1 << n3, -1)
     for q in range(qx.size):
         i = _locate(cx, qx[q])
         h = cx[i + 1] - cx[i]
@@ -245,28 +329,19 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
         _weights(c1, S1, j1, q1[q], w1)
         _weights(c2, S2, j2, q2[q], w2)
         _weights(c3, S3, j3, q3[q], w3)
-        for a in range(n1):
-            for b in range(n2):
-                for r in range(R):
-                    if n3 == 1:
-                        Q[a, b, r] = P[a, b, 0, r]
-                    else:
-                        for k in range(n3):
-                            f[k] = P[a, b, k, r]
-                        Q[a, b, r] = _contract(c3, f[:n3], w3, j3, q3[q], s, sub, diag, sup,
-                                               rhs)
-        for a in range(n1):
-            for r in range(R):
-                if n2 == 1:
-                    S[a, r] = Q[a, 0, r]
-                else:
-                    for b in range(n2):
-                        f[b] = Q[a, b, r]
-                    S[a, r] = _contract(c2, f[:n2], w2, j2, q2[q], s, sub, diag, sup, rhs)
-        for r in range(R):
-            if n1 == 1:
-                out[q, r] = S[0, r]
-            else:
-                for a in range(n1):
-                    f[a] = S[a, r]
-                out[q, r] = _contract(c1, f[:n1], w1, j1, q1[q], s, sub, diag, sup, rhs)
+        P3 = P.reshape((n1 * n2, n3, R))
+        Q2 = Q.reshape((n1 * n2, R))
+        if n3 == 1:
+            Q2[:, :] = P3[:, 0, :]
+        else:
+            _contract_rows(c3, w3, j3, q3[q], P3, Q2, wc3, st3, q, s, sub, diag, sup, rhs, f)
+        if n2 == 1:
+            S[:, :] = Q[:, 0, :]
+        else:
+            _contract_rows(c2, w2, j2, q2[q], Q, S, wc2, st2, q, s, sub, diag, sup, rhs, f)
+        O1 = out[q:q + 1, :]
+        if n1 == 1:
+            O1[0, :] = S[0, :]
+        else:
+            _contract_rows(c1, w1, j1, q1[q], S.reshape((1, n1, R)), O1, wc1, st1, q, s, sub,
+                           diag, sup, rhs, f)
