@@ -148,3 +148,53 @@ def test_baseline_command(tmp_path):
     # an older labqc (register version 1) stops on the baseline line with a clear message
     line = [x for x in reg.read_text().splitlines() if '"baseline"' in x][0]
     assert json.loads(line)["version"] == 2
+
+
+@pytest.mark.parametrize("n_before, words", [
+    (0, "insufficient data: 1 lot, limits need >= 20 (or a frozen baseline)"),
+    (4, "u_max [mm]: Xbar-R chart, 5 lots; PROVISIONAL limits"),
+    (24, "u_max [mm]: Xbar-R chart, 25 lots; frozen baseline from lots L01–L20 (20 lots"),
+])
+def test_chart_page_says_what_its_limits_are(tmp_path, n_before, words):
+    """The control-chart page of a lot with 0, 4 and 24 lots before it: the status in words,
+    limit labels beside the plot (not on it), none overlapping another."""
+    from labqc.report.control import control_pages
+    from labqc.report.layout import Document
+
+    reg = tmp_path / "register.jsonl"
+    write_register(reg, _entries(n_before, shift_from=20, shift=4 * SD), {})
+    lot = tmp_path / "lot"
+    write_synthetic_lot(lot, {"S1": {"E_inf": 165e3, "gamma": 0.97, "tau": 0.76},
+                              "S2": {"E_inf": 160e3, "gamma": 0.97, "tau": 0.76}},
+                        velocities=(0.285,), lot_id="NEW")
+    spec = parse_spec(str(SPEC.text).replace("specimens = 1", "specimens = 2"))
+    r = run_qc(lot, spec, out=tmp_path / "r.pdf", register=reg, pdf=False, workers=1)
+    doc = Document("h", "f")
+    control_pages(doc, r)
+    assert len(doc.pages) == 1, "one page for one quantity"
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = doc.pages[0]
+    FigureCanvasAgg(fig).draw()
+    texts = [t.get_text() for t in fig.texts]
+    assert any(words in t for t in texts), texts
+    axes = fig.axes
+    if n_before == 0:
+        assert axes == [], "no empty chart for a single lot"
+        return
+    ren = fig.canvas.get_renderer()
+    for ax in axes:
+        right = ax.get_window_extent(ren).x1
+        labels = [c for c in ax.texts if c.get_text().split()[0] in ("UCL", "CL", "LCL",
+                                                                      "spec")]
+        assert labels, "limit values are labelled"
+        boxes = [c.get_window_extent(ren) for c in labels]
+        assert all(b.x0 >= right for b in boxes), "labels beside the axes, not on the plot"
+        for a in range(len(boxes)):
+            for b in range(a + 1, len(boxes)):
+                assert not boxes[a].overlaps(boxes[b]), (labels[a].get_text(),
+                                                         labels[b].get_text())
+        lo, hi = ax.get_ylim()
+        ucl = [float(c.get_text().split()[-1]) for c in labels if c.get_text().startswith(
+            "UCL")][0]
+        assert lo < ucl < hi, "the limit is inside the view, not on its edge"
