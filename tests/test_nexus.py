@@ -17,7 +17,13 @@ import pytest
 
 from labqc.io import TraceWriter, read_record_h5, read_trace, write_trace_h5
 from labqc.io import repack as repack_mod
-from labqc.io.nexus import ATTR_UNITS, V1_PATHS, V2_PATHS, shot_chunk
+from labqc.io.nexus import (
+    ATTR_UNITS,
+    NX_DEFINITIONS_CHECKED,
+    V1_PATHS,
+    V2_PATHS,
+    shot_chunk,
+)
 from labqc.trace import Trace
 
 RATE = 1200.0
@@ -323,12 +329,15 @@ def test_punx_finds_no_error_and_no_warning(tmp_path):
     if shutil.which("punx") is None:
         pytest.skip("the punx command is not on PATH")
     _record(tmp_path / "shot.h5")
-    res = subprocess.run(["punx", "validate", str(tmp_path / "shot.h5")],
-                         capture_output=True, text=True, timeout=300)
+    res = subprocess.run(["punx", "validate", "-f", NX_DEFINITIONS_CHECKED,
+                          str(tmp_path / "shot.h5")], capture_output=True, text=True,
+                         timeout=300)
     out = res.stdout + res.stderr
+    if "is not available locally" in out:
+        pytest.skip(f"punx has no NeXus definitions {NX_DEFINITIONS_CHECKED} here")
     counts = dict(re.findall(r"^(ERROR|WARN)\s+(\d+)\s", out, flags=re.M))
     assert counts == {"ERROR": "0", "WARN": "0"}, out[-3000:]
-    assert "NeXus definitions version:" in out
+    assert f"NeXus definitions version: {NX_DEFINITIONS_CHECKED}" in out
 
 
 def test_h5dump_reads_the_compressed_samples(tmp_path):

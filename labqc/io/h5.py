@@ -219,9 +219,9 @@ class TraceWriter:
         of the placeholder is the type of the final value: int, float, str, or JSON for
         lists, dicts and None).
     chunk : int, optional
-        HDF5 chunk length [samples]; default: about one shot
-        (:func:`labqc.io.nexus.shot_chunk` of the rate and ``attrs["settings"]``). The
-        sample datasets are deflate-compressed (level 4, shuffled) chunk by chunk.
+        HDF5 chunk length [samples] while recording (uncompressed); default: about one
+        shot, at most 4096 (:func:`labqc.io.nexus.shot_chunk` of the rate and
+        ``attrs["settings"]``).
     reserve_bytes : int, optional
         Free space [bytes] the file system must keep beyond the samples of an append, so that
         the file can still be finished (default: two chunks of every dataset + 64 KiB); an

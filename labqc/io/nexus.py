@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["V1_PATHS", "V2_PATHS", "paths_for", "ATTR_UNITS", "NX_DEFINITIONS_CHECKED",
-           "shot_chunk", "COMPRESSION"]
+__all__ = ["V1_PATHS", "V2_PATHS", "paths_for", "ATTR_UNITS", "NX_ROOT_ATTRS",
+           "NX_DEFINITIONS_CHECKED", "COMPRESSION", "shot_chunk", "create_tree",
+           "add_attr_units", "declare_end_time", "write_end_time"]
 
 #: Where version 1 kept each item (HDF5 path without the leading ``/``).
 V1_PATHS: dict[str, str] = {
