@@ -112,3 +112,25 @@ def test_cli_export(shot, tmp_path):
     assert res.exit_code == 1 and "does not exist" in res.output, res.output
     res = runner.invoke(app, ["export", str(out), "--csv", str(tmp_path / "x.csv")])
     assert res.exit_code == 1 and "export reads labqc trace files" in res.output
+
+
+def test_an_unfinished_recording_exports_with_a_warning(tmp_path):
+    import subprocess
+    import textwrap
+
+    p = tmp_path / "killed.h5"
+    code = textwrap.dedent(f"""
+        import os, numpy as np
+        from labqc.io import TraceWriter
+        w = TraceWriter({str(p)!r}, sample_rate=1000.0, raw=("distance",))
+        t = np.arange(300) / 1000.0
+        w.append(time=t, position=t, valid=np.ones(300, np.uint8), distance=np.arange(300))
+        os._exit(0)
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+    out = tmp_path / "k.csv"
+    res = runner.invoke(app, ["export", str(p), "--csv", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "is not a complete recording (status 'recording')" in res.output
+    lines = out.read_text().splitlines()
+    assert lines[0] == "time_s,position_m,valid,raw_distance_counts" and len(lines) == 301

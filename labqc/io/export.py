@@ -6,8 +6,9 @@ table: one row per sample, one column per dataset, the unit in the column name
 (``time_s``, ``position_m``, ``raw_distance_counts``, ...).
 
 CSV: comma separated, one header row and nothing else (no comment lines, which a spreadsheet
-would show as data), ``CRLF`` line ends (RFC 4180), numbers with 17 significant digits (exact
-round trip), an invalid sample's position as an empty cell (a spreadsheet leaves it blank,
+would show as data), ``CRLF`` line ends (RFC 4180), numbers as the shortest decimal that
+reads back as the same float64 (exact round trip), an invalid sample's position as an empty
+cell (a spreadsheet leaves it blank,
 pandas reads NaN). ``labqc analyse OUT.csv --rig RIG`` reads it back.
 
 Parquet (needs ``pyarrow``: ``pip install labqc[parquet]``): the same columns with their types
@@ -18,6 +19,7 @@ schema metadata ``labqc`` the file's root attributes and groups as JSON.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -100,11 +102,12 @@ def trace_table(path) -> TraceTable:
                       meta=to_jsonable(meta))
 
 
-def _formatted(a: np.ndarray) -> np.ndarray:
+def _formatted(a: np.ndarray) -> list[str]:
+    """Cells of one column: the shortest decimal that reads back as the same float64
+    (``repr``), "" where not finite; integers as such."""
     if a.dtype.kind == "f":
-        s = np.char.mod("%.17g", a)
-        return np.where(np.isfinite(a), s, "")
-    return np.char.mod("%d", a.astype(np.int64))
+        return [repr(v) if math.isfinite(v) else "" for v in a.tolist()]
+    return list(map(str, a.tolist()))
 
 
 def _table(source) -> TraceTable:
@@ -146,11 +149,7 @@ def export_csv(source, out) -> Path:
             fh.write(",".join(names) + "\r\n")
             for k in range(0, table.n, _BLOCK):
                 cells = [_formatted(table.columns[n][k:k + _BLOCK]) for n in names]
-                rows = cells[0]
-                for c in cells[1:]:
-                    rows = np.char.add(np.char.add(rows, ","), c)
-                if rows.size:
-                    fh.write("\r\n".join(rows.tolist()) + "\r\n")
+                fh.write("".join(",".join(row) + "\r\n" for row in zip(*cells)))
     except OSError as exc:
         raise LabqcError(f"cannot write {out}: {exc.strerror or exc}") from None
     return out
