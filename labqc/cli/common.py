@@ -70,8 +70,7 @@ def configure_logging(verbose: int = 0, quiet: bool = False) -> int:
     handler = _StderrHandler()
     handler.setFormatter(_Format(names=level <= logging.DEBUG))
     root.addHandler(handler)
-    root.setLevel(level)
-    root.propagate = False  # one line per message, also under an application's root handler
+    root.setLevel(level)  # propagation stays on: an application's or pytest's handlers see them
     return level
 
 
