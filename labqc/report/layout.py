@@ -257,7 +257,7 @@ class Document:
         pad = 0.05
         n_head = max(len(str(h).split("\n")) for h in header)
 
-        def put_row(cells, bold=False, colors=None, lines=1):
+        def put_row(cells, bold=False, colors=None, lines=1, header_row=False):
             h = row_h * (1 + 0.8 * (lines - 1))
             self.cur.y += h
             for j, (cell, x, w) in enumerate(zip(cells, xs, widths, strict=False)):
@@ -270,9 +270,9 @@ class Document:
                 parts = str(cell).split("\n") if lines > 1 else [str(cell)]
                 for m, part in enumerate(parts):
                     y = self.cur.y - row_h * 0.28 - row_h * 0.8 * (len(parts) - 1 - m)
-                    txt = self.clip(part, w - 2 * pad, size, family,
-                                    "bold" if bold else "normal")
-                    kw = {"family": family} if family else {}
+                    fam = None if header_row else family  # headers in the body font
+                    txt = self.clip(part, w - 2 * pad, size, fam, "bold" if bold else "normal")
+                    kw = {"family": fam} if fam else {}
                     if align[j] == "r":
                         self._put(x + w - pad, y, txt, size=size, ha="right",
                                   weight="bold" if bold else "normal", **kw)
@@ -290,7 +290,7 @@ class Document:
         def start():
             self.ensure(row_h * (3 + n_head))
             rule(self.cur.y)
-            put_row(header, bold=True, lines=n_head)
+            put_row(header, bold=True, lines=n_head, header_row=True)
             rule(self.cur.y + 0.02, lw=0.6)
 
         start()

@@ -10,6 +10,7 @@ TrueType (``pdf.fonttype = 42``), never Type 3. The file is written atomically.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import os
 import tempfile
@@ -49,6 +50,24 @@ def report_figures(result) -> list[tuple[str, object]]:
     doc = _pages.build_document(result)
     figs = doc.finish()
     return list(zip(doc.titles, figs, strict=True))
+
+
+@contextlib.contextmanager
+def _lean_font_subsets():
+    """Font subsets without the OpenType layout tables (GSUB, GPOS, GDEF, kern, MATH):
+    matplotlib places every glyph itself, a PDF viewer never reads them, and subsetting
+    them is most of the cost of embedding a TrueType font (DejaVu's are large)."""
+    try:
+        from fontTools.subset import Options
+    except ImportError:  # pragma: no cover - matplotlib requires fontTools
+        yield
+        return
+    saved = Options._drop_tables_default
+    Options._drop_tables_default = [*saved, "GSUB", "GPOS", "GDEF", "kern", "MATH"]
+    try:
+        yield
+    finally:
+        Options._drop_tables_default = saved
 
 
 def _metadata(result) -> tuple[dict, _dt.datetime]:
@@ -220,7 +239,7 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
     from labqc.report.archive import finish_pdf
 
     _agg()
-    with matplotlib.rc_context(RC):
+    with matplotlib.rc_context(RC), _lean_font_subsets():
         meta, created = _metadata(result)
         with atomic_path(path) as tmp, tempfile.TemporaryDirectory(
                 prefix=".report-", dir=path.parent) as d:

@@ -167,7 +167,8 @@ def _plots(doc: Document, r: LotResult, s: SpecimenResult, valid) -> None:
     if bands:
         handles.append(Patch(color=_BAND, alpha=0.25, label="spec band"))
     doc.legend(handles, ncol=min(len(handles), 4))
-    h = max(min((doc.remaining() - 0.75) / 3 - 0.52, 2.0), 1.35)
+    # a row takes h + 0.64 in (space above, tick and axis labels); the reading below ~0.45 in
+    h = max(min((doc.remaining() - 2.5) / 3, 2.0), 1.05)
     rows = []
     for _ in range(3):
         rows.append(doc.axes_grid(h, 2, gap=0.85, left=0.55))
