@@ -1,14 +1,17 @@
 """Every code block of README.md and docs/*.md runs as written.
 
-Rules (the same as in the contributors' notes of common practice for these docs):
+Rules:
 
 * fenced blocks tagged ``bash``, ``sh`` or ``python`` are run; blocks tagged ``console``,
   ``text``, ``toml``, ``json`` (or untagged) are shown, not run;
 * a block whose line above (blank lines aside) is ``<!-- no-run: reason -->`` is skipped;
 * a block whose line above is ``<!-- slow: reason -->`` runs only with ``LABQC_DOCS_SLOW=1``
-  (the CI entry point ``.ci/run`` sets it; a developer's run skips them);
+  (for blocks of minutes; none is marked today: all blocks together take about 80 s of CPU,
+  most of it the first FE compliance matrices and numba compilations of the session);
+* the guides whose ``bash`` blocks ``tests/test_demo_docs.py`` runs (with checks of what they
+  write) are not run twice;
 * one file's blocks run in order in one fresh working folder holding the repository's
-  ``calibration/`` and ``examples/`` (symlinked, read-only use), so an earlier block can make
+  ``calibration/`` and ``examples/`` (copies), so an earlier block can make
   the data a later one reads; a ``bash``/``sh`` block runs with ``bash -e -o pipefail``, a
   ``python`` block in a fresh interpreter; each with a time limit (``LABQC_DOCS_TIMEOUT``
   seconds, default 300);
@@ -20,6 +23,7 @@ from __future__ import annotations
 import os
 import re
 import resource
+import shutil
 import subprocess
 import sys
 import time
@@ -125,9 +129,9 @@ def run_block(b: Block, work: Path, env: dict[str, str]) -> tuple[float, float]:
 def _workdir(tmp_path: Path) -> Path:
     work = tmp_path / "work"
     work.mkdir()
-    for name in ("calibration", "examples"):
+    for name in ("calibration", "examples"):  # copies: a block cannot change the repository
         if (ROOT / name).exists():
-            (work / name).symlink_to(ROOT / name, target_is_directory=True)
+            shutil.copytree(ROOT / name, work / name)
     return work
 
 

@@ -357,6 +357,7 @@ def _simulation_progress(quiet: bool):
     state = {"last": 0.0, "shown": False}
 
     def show(n: int, x: float, elapsed: float) -> None:
+        state["n"], state["elapsed"] = n, elapsed
         now = _time.monotonic()
         if quiet or now - state["last"] < 0.5:
             return
@@ -367,6 +368,8 @@ def _simulation_progress(quiet: bool):
     def done() -> None:
         if state["shown"]:
             typer.echo("", err=True)
+        if state.get("n"):
+            log.info("simulated %d impacts in %.1f s", state["n"], state["elapsed"])
 
     return show, done
 
