@@ -176,6 +176,7 @@ def test_library_build_no_progress_is_a_deprecated_quiet(tmp_path, monkeypatch):
     ("labqc/identify/library_id.py", "command line: --shape"),
     ("labqc/solvers/mdr.py", "(--shape sphere"),
     ("labqc/design/curves.py", "--shape/shape"),
+    ("labqc/identify/relaxation.py", "--geometry sphere"),
 ])
 def test_user_facing_messages_name_the_current_flags(module, needle):
     from pathlib import Path
@@ -192,3 +193,23 @@ def test_simulated_profile_warning_names_the_flag_and_the_keyword():
     out = [w for w in condition_warnings(RigSetup(), meta, what="identification")
            if "impactor" in w]
     assert out and "--profile sphere" in out[0] and "RigSetup(shape='sphere')" in out[0], out
+
+
+def test_identify_relaxation_profile_and_the_old_geometry(tmp_path):
+    import numpy as np
+
+    from labqc.identify import RelaxationRecord, write_relaxation
+
+    t = np.linspace(1.0, 600.0, 600)
+    rec = write_relaxation(RelaxationRecord.from_arrays(t, np.full(t.size, 12.3),
+                                                        np.full(t.size, 0.005)),
+                           tmp_path / "relax.csv")
+    base = ["identify-relaxation", str(rec), "--R", "0.025", "--json"]
+    para = runner.invoke(app, base)
+    new = runner.invoke(app, [*base, "--profile", "sphere"])
+    old = runner.invoke(app, [*base, "--geometry", "sphere"])
+    assert para.exit_code == new.exit_code == old.exit_code == 0, (new.output, old.output)
+    Y0, Y1, Y2 = (json.loads(r.stdout)["Y"] for r in (para, new, old))
+    # the exact sphere at u/R = 0.2 carries less force than Hertz's paraboloid: a higher Y
+    assert Y1 == Y2 and Y1 > 1.01 * Y0, (Y0, Y1, Y2)
+    assert "--geometry is deprecated" in old.stderr and new.stderr == ""

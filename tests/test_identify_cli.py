@@ -138,7 +138,7 @@ def test_identify_relaxation_command(files):
                             "--allow-no-plateau"])
     assert r.exit_code == 0 and "warning: no force plateau" in r.output
     d = _json(runner.invoke(app, ["identify-relaxation", files["relax"], "--R", "0.025",
-                                  "--geometry", "sphere", "--json"]))
+                                  "--profile", "sphere", "--json"]))
     assert d["correction"] > 1.01
 
 

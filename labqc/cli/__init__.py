@@ -765,8 +765,11 @@ def identify_relaxation_cmd(
     R: Annotated[float | None, typer.Option("--R", help="indenter radius [m]")] = None,
     depth: Annotated[float | None, typer.Option(
         help="held depth [m] if the record has no depth column")] = None,
-    geometry: Annotated[str, typer.Option(
-        help="indenter model: paraboloid (thesis Eq. 4.12) or sphere")] = "paraboloid",
+    profile: Annotated[str | None, typer.Option(
+        "--profile", help="indenter profile: paraboloid (thesis Eq. 4.12, the default) or "
+                          "sphere")] = None,
+    geometry: Annotated[str | None, typer.Option(
+        "--geometry", hidden=True, help="deprecated name of --profile")] = None,
     rig: Annotated[str | None, typer.Option(
         "--rig", help="rig calibration (TOML): impactor radius and specimen")] = None,
     thickness: Annotated[float | None, typer.Option(
@@ -788,6 +791,7 @@ def identify_relaxation_cmd(
     from labqc.identify import RigSetup
     from labqc.rig import load_rig
 
+    geometry = renamed_option(profile, geometry, "--profile", "--geometry") or "paraboloid"
     over = {"R": R, "thickness": thickness, "radius": radius, "nu": nu, "base": base}
     setup = RigSetup.from_rig(load_rig(rig), **over) if rig is not None else RigSetup(
         **{k: v for k, v in over.items() if v is not None}, source="options")

@@ -268,7 +268,7 @@ def identify_relaxation(rec: RelaxationRecord, R: float, *, depth: float | None 
     rel = math.hypot(F_std / F_pl, 1.5 * d_std / d_mean)
     if d_mean / R > 0.1 and geometry == "paraboloid":
         warnings.append(f"u/R = {d_mean / R:.2f} > 0.1: the paraboloid (Hertz) differs from the "
-                        "exact sphere there; consider the sphere (--geometry sphere; Python: "
+                        "exact sphere there; consider the sphere (--profile sphere; Python: "
                         "geometry='sphere')")
     if math.isinf(thickness):
         chi = 0.0
