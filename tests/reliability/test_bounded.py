@@ -220,7 +220,7 @@ def test_design_cli_time_limit_is_checked_and_names_the_option():
 
     from labqc.cli import app
 
-    res = CliRunner().invoke(app, ["design", "--model", "SRKV", "--shape", "0.97",
+    res = CliRunner().invoke(app, ["design", "--model", "SRKV", "--shape-param", "0.97",
                                    "--source", "simulate", "--time-limit", "-1"])
     assert res.exit_code == 1 and "--time-limit must be a finite number in (0, 1e+07] s" in \
         res.output, res.output

@@ -129,7 +129,7 @@ def test_library_build_to_a_non_dask_server_fails_within_seconds(tmp_path, monke
     t0 = time.monotonic()
     res = runner.invoke(app, ["library", "build", "--grid", "quick", "--models", "MX",
                               "--out", str(tmp_path / "lib.h5"), "--scheduler", addr,
-                              "--no-progress"])
+                              "--quiet"])
     assert time.monotonic() - t0 < 10.0
     assert res.exit_code == 1, res.output
     assert res.output.startswith(f"error: no Dask scheduler at {addr}") and needle in \
@@ -187,7 +187,7 @@ def test_timestamps_print_as_plain_numbers_with_the_csv_line(tmp_path):
 @pytest.mark.parametrize("argv, needle", [
     (["library", "plot", "family", "--out", "{dir}/fig.png"], "--out {dir}/fig.png is a folder"),
     (["library", "plot", "family", "--out", "{file}/fig.png"], "{file} is a file, not a folder"),
-    (["design", "--model", "SRKV", "--shape", "0.97", "--plot", "{dir}/fig.png"],
+    (["design", "--model", "SRKV", "--shape-param", "0.97", "--plot", "{dir}/fig.png"],
      "--plot {dir}/fig.png is a folder"),
     (["qc", "{dir}", "--spec", "calibration/specs/sylomer-sr110d.toml", "--out",
       "{dir}/fig.pdf"], "--out {dir}/fig.pdf is a folder"),
