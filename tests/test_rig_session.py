@@ -201,8 +201,10 @@ def test_resume_and_finished_lot(tmp_path):
     st = json.loads((tmp_path / "lot" / STATE_NAME).read_text())
     st["plan"]["shots_per_specimen"], st["finished"] = 2, False
     (tmp_path / "lot" / STATE_NAME).write_text(json.dumps(st))
+    spec.write_text(spec.read_text() + "# edited\n")  # the spec changed since the lot began
     lines, err = _rig(tmp_path, spec, plan1)
     assert "resuming lot L3" in err
+    assert "warning: the spec file" in err and "differs from the one the lot was started" in err
     assert [(r["type"], r.get("attempt")) for r in lines] == [("shot", 2), ("lot", None)]
 
 
@@ -223,6 +225,13 @@ def test_refusals(tmp_path):
                               "--lot-dir", str(tmp_path / "new"), "--plan",
                               str(_plan(tmp_path)), "--lot", "X"])
     assert res.exit_code == 1 and "--lot" in res.stderr
+    heavy = tmp_path / "heavy-rig.toml"
+    heavy.write_text(RIG.read_text().replace("M_kg = 6.28", "M_kg = 7.0"))
+    res = runner.invoke(app, ["rig", "--port", PORT, "--rig", str(heavy), "--spec", str(spec),
+                              "--lot-dir", str(tmp_path / "new"), "--plan",
+                              str(_plan(tmp_path))])
+    assert res.exit_code == 1 and "M = 7 kg" in res.stderr
+    assert "every shot would be excluded" in res.stderr and not (tmp_path / "new").exists()
 
 
 @pytest.mark.parametrize("body, words", [
@@ -299,3 +308,41 @@ def test_record_text_shows_what_the_operator_needs():
     text = record_text(rep)
     assert "S1_2 (no file)" in text and "INTERLOCK OPEN" in text
     assert "-> repeat this shot" in text
+
+
+def test_an_unforeseen_failure_of_one_shot_does_not_end_the_lot(tmp_path, monkeypatch):
+    """A driver raising something labqc did not foresee: that shot is REPEAT with the
+    exception named, the session repeats it and goes on to the lot verdict."""
+    import labqc.station.session as session_mod
+    from labqc.station import Plan, RigSession, SessionConfig
+
+    real, calls = session_mod.acquire, []
+
+    def flaky(*args, **kwargs):
+        calls.append(args[2])
+        if len(calls) == 1:
+            raise RuntimeError("USB adapter vanished")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(session_mod, "acquire", flaky)
+
+    class Out:
+        records: list = []
+
+        def status(self, text):
+            pass
+
+        def record(self, rec):
+            self.records.append(rec)
+
+        def live(self):
+            return (lambda _i: None), (lambda: None)
+
+    out = Out()
+    plan = Plan(lot="L5", operator="", specimens=("S1",), shots_per_specimen=1)
+    RigSession(SessionConfig(port=PORT, rig=RIG, spec=_spec_2x2(tmp_path),
+                             lot_dir=tmp_path / "lot", plan=plan), out).run()
+    first, second, lot = out.records
+    assert first["verdict"] == "REPEAT" and "RuntimeError: USB adapter vanished" in first["fault"]
+    assert second["verdict"] == "INCOMPLETE" and second["attempt"] == 2  # 1 shot; the spec asks 2
+    assert lot["type"] == "lot" and len(calls) == 2

@@ -148,6 +148,14 @@ class RigSession:
             if st.plan.get("lot") != plan.lot:
                 raise LabqcError(f"{d / STATE_NAME} is the session of lot {st.plan.get('lot')!r}, "
                                  f"not {plan.lot!r}; give another --lot-dir")
+            for what, path, stored in (("spec", self.cfg.spec, st.spec),
+                                       ("rig", self.cfg.rig, st.rig)):
+                sha = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+                if sha != stored.get("sha256"):
+                    self.out.status(f"warning: the {what} file {path} differs from the one the "
+                                    f"lot was started with ({stored.get('source')}, SHA-256 "
+                                    f"{str(stored.get('sha256'))[:12]}...); the shots from now "
+                                    "on are judged with the file given now")
             if st.finished:
                 self.out.status(f"lot {plan.lot} in {d} was finished; its lot verdict is "
                                 "recomputed")
@@ -370,6 +378,9 @@ class RigSession:
                           settings=self.cfg.settings, progress=progress, figure=False)
         except LabqcError as exc:  # AcquisitionError, a port that cannot be opened, ...
             fault = str(exc)
+        except Exception as exc:  # noqa: BLE001 - a driver or line failure labqc did not
+            # foresee is still a fault of this shot, not the end of the lot
+            fault = f"{type(exc).__name__}: {exc} (unexpected; the shot is marked)"
         finally:
             done()
         t_end = last["t"] if last["t"] is not None else time.perf_counter()
