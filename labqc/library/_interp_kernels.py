@@ -199,6 +199,11 @@ def _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f):
     return True
 
 
+#: longest axis whose validity patterns are cached (2**n entries); longer axes contract
+#: each response separately where nodes are missing
+_MAX_CACHED_AXIS = 12
+
+
 @njit(cache=True)
 def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, rhs, f):
     """out[m, r] = spline along the axis of F[m, :, r] at q (interval j), for each row m.
@@ -209,24 +214,27 @@ def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, r
     ``stamp[mask] == qid``); a row whose validity differs between responses is contracted
     response by response (:func:`_contract`)."""
     nrow, n, R = F.shape
-    full = (1 << n) - 1
+    cacheable = n <= _MAX_CACHED_AXIS
     for m in range(nrow):
         mask = 0
         uniform = True
+        complete = True
         for k in range(n):
             nan0 = np.isnan(F[m, k, 0])
             for r in range(1, R):
                 if np.isnan(F[m, k, r]) != nan0:
                     uniform = False
-            if not nan0:
+            if nan0:
+                complete = False
+            elif cacheable:
                 mask |= 1 << k
-        if not uniform:
+        if not complete and not (uniform and cacheable):
             for r in range(R):
                 for k in range(n):
                     f[k] = F[m, k, r]
                 out[m, r] = _contract(c, f[:n], w_full, j, q, s, sub, diag, sup, rhs)
             continue
-        if mask == full:
+        if complete:
             for r in range(R):
                 acc = 0.0
                 for k in range(n):
@@ -277,12 +285,15 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
     w3 = np.empty(n3)
     acc = np.empty(R)
     # valid-run weights per axis and validity pattern, recomputed once per query
-    wc1 = np.empty((1 << n1, n1))
-    wc2 = np.empty((1 << n2, n2))
-    wc3 = np.empty((1 << n3, n3))
-    st1 = np.full(1 << n1, -1)
-    st2 = np.full(1 << n2, -1)
-    st3 = np.full(1 << n3, -1)
+    z1 = (1 << n1) if n1 <= _MAX_CACHED_AXIS else 1
+    z2 = (1 << n2) if n2 <= _MAX_CACHED_AXIS else 1
+    z3 = (1 << n3) if n3 <= _MAX_CACHED_AXIS else 1
+    wc1 = np.empty((z1, n1))
+    wc2 = np.empty((z2, n2))
+    wc3 = np.empty((z3, n3))
+    st1 = np.full(z1, -1)
+    st2 = np.full(z2, -1)
+    st3 = np.full(z3, -1)
     for q in range(qx.size):
         i = _locate(cx, qx[q])
         h = cx[i + 1] - cx[i]
