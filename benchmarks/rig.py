@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import argparse
+import io
 import shutil
 import statistics
 import subprocess
@@ -34,31 +35,13 @@ RIG = ROOT / "calibration" / "rig-reference.toml"
 SPEC = ROOT / "calibration" / "specs" / "sylomer-sr110d.toml"
 
 
-class _Quiet:
-    """A session's output that keeps the records and prints nothing."""
-
-    def __init__(self):
-        self.records = []
-
-    def status(self, text):
-        pass
-
-    def record(self, rec):
-        self.records.append(rec)
-
-    def live(self):
-        return (lambda _i: None), (lambda: None)
-
-    def ask(self, prompt):
-        return None
-
-
 def session_latency(lot_dir: Path, specimens: int, shots: int, refine: bool) -> dict:
     from labqc.station import Plan, RigSession, SessionConfig
+    from labqc.station.console import Console
 
     plan = Plan(lot="BENCH", operator="benchmark", specimens=tuple(
         f"S{k + 1}" for k in range(specimens)), shots_per_specimen=shots)
-    out = _Quiet()
+    out = Console(quiet=True, stdout=io.StringIO())  # keeps the records, prints nothing
     t0 = time.perf_counter()
     s = RigSession(SessionConfig(port="sim://laser?realtime=1", rig=RIG, spec=SPEC,
                                  lot_dir=lot_dir, plan=plan, refine=refine or None), out)

@@ -7,6 +7,7 @@ normal lot file (specimen, lot, operator stored in it).
 
 from __future__ import annotations
 
+import io
 import json
 import zlib
 from pathlib import Path
@@ -315,6 +316,7 @@ def test_an_unforeseen_failure_of_one_shot_does_not_end_the_lot(tmp_path, monkey
     exception named, the session repeats it and goes on to the lot verdict."""
     import labqc.station.session as session_mod
     from labqc.station import Plan, RigSession, SessionConfig
+    from labqc.station.console import Console
 
     real, calls = session_mod.acquire, []
 
@@ -326,19 +328,7 @@ def test_an_unforeseen_failure_of_one_shot_does_not_end_the_lot(tmp_path, monkey
 
     monkeypatch.setattr(session_mod, "acquire", flaky)
 
-    class Out:
-        records: list = []
-
-        def status(self, text):
-            pass
-
-        def record(self, rec):
-            self.records.append(rec)
-
-        def live(self):
-            return (lambda _i: None), (lambda: None)
-
-    out = Out()
+    out = Console(quiet=True, stdout=io.StringIO())  # keeps the records, shows nothing
     plan = Plan(lot="L5", operator="", specimens=("S1",), shots_per_specimen=1)
     RigSession(SessionConfig(port=PORT, rig=RIG, spec=_spec_2x2(tmp_path),
                              lot_dir=tmp_path / "lot", plan=plan), out).run()
