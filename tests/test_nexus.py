@@ -350,3 +350,35 @@ def test_h5dump_reads_the_compressed_samples(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "(0): 3000, 3001, 3002" in res.stdout, res.stdout
 
+
+
+def test_a_file_written_by_the_version_1_writer_reads(tmp_path):
+    """tests/data/trace-v1.h5.gz: written by labqc's version-1 TraceWriter (labqc/io/h5.py of
+    git b23c7f0, chunk=64): 120 samples at 1 kHz from t = -24 ms, x = 0.02 m + 0.1 mm per
+    sample, samples 7 and 50 invalid (raw 262076), one fault line, then finished."""
+    import gzip
+    from pathlib import Path
+
+    p = tmp_path / "v1.h5"
+    p.write_bytes(gzip.decompress((Path(__file__).parent / "data" / "trace-v1.h5.gz")
+                                  .read_bytes()))
+    with h5py.File(p, "r") as f:  # it is the old layout
+        assert f.attrs["format_version"] == 1 and "time" in f and "entry" not in f
+    rec = read_record_h5(p)
+    n = 120
+    np.testing.assert_array_equal(rec.time, (np.arange(n) - 24) / 1000.0)
+    ok = np.ones(n, bool)
+    ok[[7, 50]] = False
+    np.testing.assert_array_equal(rec.valid, ok)
+    np.testing.assert_array_equal(rec.position[ok], (0.02 + 1e-4 * np.arange(n))[ok])
+    assert np.all(np.isnan(rec.position[~ok]))
+    assert rec.raw["distance"][7] == 262076 and rec.raw["counter"][0] == 262100
+    assert rec.groups["sensor"]["model"] == "ILD1420-50"
+    assert rec.groups["simulation"]["t_contact"] == 0.0561
+    assert rec.attrs["discarded_bytes"] == 5 and rec.attrs["quicklook_contact"] == {
+        "t_start": 0.03}
+    assert rec.faults == [{"t": 0.026, "kind": "error_value",
+                           "detail": "1 sample(s) not valid"}]
+    assert rec.events == [{"t": 0.0, "name": "fire"}] and rec.complete
+    tr = read_trace(p)
+    assert tr.meta["specimen_id"] == "S-1" and tr.acquisition_id == "ab" * 16
