@@ -136,11 +136,12 @@ def _workdir(tmp_path: Path) -> Path:
 
 
 def _elsewhere() -> set[str]:
-    """Guides whose bash blocks tests/test_demo_docs.py runs already, with checks of what they
-    print and write (run here only if they gain a block that test does not run)."""
+    """Guides whose bash blocks tests/test_demo_docs.py (or tests/test_rig_docs.py) runs
+    already, with checks of what they print and write (run here only if they gain a block
+    that test does not run)."""
     from tests.test_demo_docs import GUIDES
 
-    return set(GUIDES)
+    return set(GUIDES) | {"guide-rig.md"}  # tests/test_rig_docs.py runs and checks it
 
 
 @pytest.mark.parametrize("path", doc_files(), ids=lambda p: str(p.relative_to(ROOT)))
