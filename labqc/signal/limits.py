@@ -115,7 +115,11 @@ class AnalysisLimits:
         loading the main fit uses; the change of t0 enters its uncertainty (the model
         error of the power-law departure, which the fit statistics do not see).
     separation_model_error : float
-        Model error of the separation fit (synthetic viscoelastic traces) [samples].
+        Model error of the separation fit (synthetic viscoelastic traces) [samples] ...
+    separation_model_error_rel : float
+        ... in quadrature with this fraction of the contact time: the one-term departure
+        law misplaces a soft separation by a time of the contact's scale, not the
+        sampling's (0.45 ms bias at 1.2 and 5 kHz alike in benchmarks/uncertainty_coverage.py).
     separation_pilot_error : float
         Uncertainty of the pilot separation when the fit fails [samples].
     rebound_stop_fraction : float
@@ -198,7 +202,8 @@ class AnalysisLimits:
     onset_warn_samples: float = 0.5
     onset_p_bounds: tuple[float, float] = (2.5, 5.0)
     onset_sensitivity_fraction: float = 0.85
-    separation_model_error: float = 2.0
+    separation_model_error: float = 1.0
+    separation_model_error_rel: float = 0.005
     separation_pilot_error: float = 4.0
     rebound_stop_fraction: float = 0.2
     # smoothing window and features

@@ -785,7 +785,9 @@ def rebound(p: Prepared, pl: Pilot, ap: Approach, on: Onset, s: AnalysisSettings
             # fit statistics plus the model error of the power-law departure at
             # separation (synthetic viscoelastic traces)
             t_sep = dep_sep.t_dep
-            t_sep_std = math.hypot(dep_sep.t_dep_std, lim.separation_model_error * dt)
+            t_sep_std = math.sqrt(dep_sep.t_dep_std ** 2
+                                  + (lim.separation_model_error * dt) ** 2
+                                  + (lim.separation_model_error_rel * (t_sep - on.t0)) ** 2)
             post_model = dep_sep.free
         else:
             dep_sep = None
@@ -948,6 +950,21 @@ def _features(t, x, ok, k, s: AnalysisSettings, t0, t_sep, x_s, friction=0.0,
 
 
 # --------------------------------------------------------------------------- uncertainties
+def _a_max_bias(w: Window, spread: float) -> float:
+    """The smoothing bias of a_max at the chosen window: the automatic choice's estimate
+    beta * m_q(k) (the bias-noise balance it minimised), else the spread of a_max over the
+    windows k/f and k*f (a user window, or the noise-target rule). The spread is the bias
+    change over a factor f in window: about (f^q - 1) = 4 times the bias itself for q = 4
+    at f = 1.5, which made the stated a_max uncertainty twice its actual scatter."""
+    ch = w.choice
+    if ch is None or ch.rule != "min-rmse" or not math.isfinite(ch.beta):
+        return spread
+    for k, _a, _s, bias, _r in ch.table:
+        if k == w.k and math.isfinite(bias):
+            return abs(bias)
+    return spread
+
+
 def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
                   wf: WindowFeatures, s: AnalysisSettings,
                   lim: AnalysisLimits = LIMITS) -> Uncertainties:
@@ -968,7 +985,7 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
         "u_max": math.sqrt(spread("u_max") ** 2 + sig_u0 ** 2 + x_s_std ** 2),
         "t_u": math.sqrt(spread("t_u") ** 2 + on.t0_std ** 2
                          + (lim.t_u_resolution * dt) ** 2),
-        "a_max": math.sqrt(spread("a_max") ** 2 + sig_a ** 2),
+        "a_max": math.sqrt(_a_max_bias(w, spread("a_max")) ** 2 + sig_a ** 2),
         "t_a": math.sqrt(spread("t_a") ** 2 + on.t0_std ** 2
                          + (lim.t_a_resolution * dt) ** 2),
         "v_final": rb.v_final_std,
