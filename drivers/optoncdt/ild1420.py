@@ -369,13 +369,17 @@ class ILD1420:
         return info
 
     def identify(self) -> SensorInfo:
-        """``ECHO OFF``, ``OUTPUT NONE`` (a quiet line), then :meth:`get_info`."""
+        """``ECHO OFF``, :meth:`_quiet_line`, then :meth:`get_info`."""
         self.command("ECHO OFF")
-        self.output = "NONE"
+        self._quiet_line()
         info = self.get_info()
         return SensorInfo(model=info["Name"], serial=info.get("Serial", ""),
                           measuring_range=self.measuring_range, text=self.info_text,
                           fields=dict(info))
+
+    def _quiet_line(self) -> None:
+        """Stop the value output before identification: ``OUTPUT NONE``."""
+        self.output = "NONE"
 
     def configure(self, *, rate_hz: float,
                   outputs: Sequence[str] = ("COUNTER", "TIMESTAMP")) -> list[str]:

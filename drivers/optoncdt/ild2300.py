@@ -47,7 +47,7 @@ import numpy as np
 from drivers.errors import DeviceCommandError, DriverError
 from drivers.optoncdt import codec
 from drivers.optoncdt.ild1420 import ILD1420, Setting, _choice, _fmt_outadd, _parse_outadd
-from drivers.sensor import Samples, SensorInfo
+from drivers.sensor import Samples
 
 __all__ = ["ILD2300", "RATES_HZ", "MEASRATE_KHZ", "BAUD_RATES", "ADDITIONAL_OUTPUTS",
            "RAW_MAX", "ERROR_CODES", "LINE_BITS_PER_VALUE", "TIMESTAMP_TICK_S", "fits_line"]
@@ -184,15 +184,10 @@ class ILD2300(ILD1420):
                 self.measuring_range = float(m.group(1)) * 1e-3
         return info
 
-    def identify(self) -> SensorInfo:
-        """``ECHO OFF``, ``TRIGGER SOFTWARE`` (values only after a trigger: a quiet line),
-        then :meth:`get_info`."""
-        self.command("ECHO OFF")
+    def _quiet_line(self) -> None:
+        """``TRIGGER SOFTWARE`` without a trigger: values only after one (TRIGGEROUT
+        TRIGGERED, p. 133), so a quiet line without ``OUTPUT NONE``."""
         self.trigger = "SOFTWARE"
-        info = self.get_info()
-        return SensorInfo(model=info["Name"], serial=info.get("Serial", ""),
-                          measuring_range=self.measuring_range, text=self.info_text,
-                          fields=dict(info))
 
     def configure(self, *, rate_hz: float,
                   outputs: Sequence[str] = ("COUNTER", "TIMESTAMP")) -> list[str]:
