@@ -197,3 +197,23 @@ def test_decoder_sees_whole_blocks_only():
         dec = StreamDecoder(2).feed(data)
         assert dec.values[:, 0].tolist() == vals["dist"].tolist()
         assert data[:3] == b"\x00\x40\x80" and data[4] >> 6 == 1 and data[5] >> 6 == 3
+
+
+def test_acquisition_at_10_khz_counts_the_twins_faults(tmp_path):
+    """The shot through acquisition: lost blocks found by the counter, error values and
+    garbage flagged, an open interlock refused before anything is fired."""
+    from labqc.acquisition import AcquisitionError, acquire
+    from labqc.io import read_record_h5
+
+    res = acquire(f"sim://laser?{FAST}&seed=8&id=acqf&lose=0.01&dropout=0.01&garbage=0.01",
+                  RIG, tmp_path / "f.h5", figure=False)
+    rec = read_record_h5(res.path)
+    c = rec.raw["counter"].astype(np.int64)
+    gaps = int(np.sum(np.diff(c) % (1 << 18) - 1))
+    assert gaps > 0 and res.n_lost == gaps == rec.attrs["n_lost"]
+    assert res.n_invalid > 0 and res.resyncs > 0 and res.discarded_bytes > 0
+    np.testing.assert_allclose(np.diff(rec.time)[np.diff(c) == 1], 1e-4, rtol=1e-9)
+    with pytest.raises(AcquisitionError, match="INTERLOCK"):
+        acquire(f"sim://laser?{FAST}&id=acqi&interlock=open", RIG, tmp_path / "i.h5",
+                figure=False)
+    assert not (tmp_path / "i.h5").exists()
