@@ -269,6 +269,24 @@ def test_a_failed_repack_leaves_the_finished_file(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["a.h5"]
 
 
+def test_a_copy_that_differs_is_not_renamed_over_the_file(tmp_path, monkeypatch):
+    """The repack compares the copy with the file, attribute values included, before it
+    replaces it: a copy with one wrong attribute value leaves the file as it was."""
+    copy_attrs = repack_mod._copy_attrs
+
+    def corrupting(src, dst):
+        copy_attrs(src, dst)
+        if "n_samples" in dst.attrs:
+            dst.attrs["n_samples"] = 1
+    monkeypatch.setattr(repack_mod, "_copy_attrs", corrupting)
+    w = _record(tmp_path / "a.h5")
+    assert not w.repacked
+    assert read_record_h5(tmp_path / "a.h5").attrs["n_samples"] == 671
+    monkeypatch.undo()
+    assert repack_mod.repack(tmp_path / "a.h5")  # the real copy is the same: replaced
+    assert read_record_h5(tmp_path / "a.h5").attrs["n_samples"] == 671
+
+
 def test_shot_chunk_is_about_one_shot_within_bounds():
     # 1200 Hz * (0.2 + 0.15 + 0.25) s = 720 samples -> 768 (a multiple of 256)
     assert shot_chunk(1200.0, {"pretrigger_s": 0.2, "post_rebound_s": 0.15}) == 768

@@ -106,12 +106,41 @@ def repack(path, *, libver=("v110", "latest")) -> bool:
         tmp.unlink(missing_ok=True)
 
 
+def _plain(v):
+    """An attribute value comparable across the copy (padded text = its text)."""
+    import numpy as np
+
+    if isinstance(v, bytes | np.bytes_):
+        return bytes(v).rstrip(b"\0").decode("utf-8", errors="replace")
+    if isinstance(v, np.ndarray):
+        return [_plain(e) for e in v.tolist()] if v.dtype.kind in "SOU" else v.tolist()
+    return v
+
+
+def _same_attrs(x, y) -> bool:
+    import numpy as np
+
+    if set(x.attrs) != set(y.attrs):
+        return False
+    for k in x.attrs:
+        try:
+            p, q = _plain(x.attrs[k]), _plain(y.attrs[k])
+        except (OSError, TypeError):  # e.g. object references: compare the names only
+            continue
+        if isinstance(p, float) and isinstance(q, float):
+            if not (p == q or (np.isnan(p) and np.isnan(q))):
+                return False
+        elif p != q:
+            return False
+    return True
+
+
 def _same(a, b) -> bool:
-    """Do the groups hold the same items, attribute names and dataset values?"""
+    """Do the groups hold the same items, attributes and dataset values?"""
     import h5py
     import numpy as np
 
-    if set(a) != set(b) or set(a.attrs) != set(b.attrs):
+    if set(a) != set(b) or not _same_attrs(a, b):
         return False
     for name in a:
         x, y = a[name], b[name]
@@ -119,7 +148,7 @@ def _same(a, b) -> bool:
             if not (isinstance(y, h5py.Group) and _same(x, y)):
                 return False
         elif not (isinstance(y, h5py.Dataset) and x.shape == y.shape and x.dtype == y.dtype
-                  and set(x.attrs) == set(y.attrs)):
+                  and _same_attrs(x, y)):
             return False
         elif x.dtype.kind == "f":
             if not np.array_equal(x[()], y[()], equal_nan=True):
