@@ -2,11 +2,12 @@
 
 While it records, the writer keeps the sample datasets uncompressed: in SWMR mode HDF5 never
 reuses the file space of a chunk it rewrites, so a compressed chunk rewritten at every append
-leaves its old copies behind (a 670-sample shot grew to 640 kB that way, four times the
-uncompressed file). Once the file is finished and closed, :func:`repack` writes a copy whose
+leaves its old copies behind (a 671-sample shot grew to 644 kB that way, four times the
+format-1 file). Once the file is finished and closed, :func:`repack` writes a copy whose
 chunked datasets hold each one chunk of the whole record, deflate-compressed (level 4, after
-byte shuffling), with every attribute, type and field unchanged, and renames it over the
-file. A failure (disk full, a kill, a file system without an atomic rename over an open
+byte shuffling), with every group, field and attribute (and its type, except the writer's
+padded text placeholders, which become ordinary strings), compares it with the file and
+renames it over the file. A failure (disk full, a kill, a file system without an atomic rename over an open
 file) leaves the finished, uncompressed file as it was.
 """
 
