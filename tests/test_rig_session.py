@@ -233,6 +233,11 @@ def test_refusals(tmp_path):
                               str(_plan(tmp_path))])
     assert res.exit_code == 1 and "M = 7 kg" in res.stderr
     assert "every shot would be excluded" in res.stderr and not (tmp_path / "new").exists()
+    res = runner.invoke(app, ["rig", "--port", "/dev/ttyUSB0", "--rig", str(RIG), "--spec",
+                              str(spec), "--lot-dir", str(tmp_path / "new"), "--plan",
+                              str(_plan(tmp_path, '[sim]\n"S1_2" = "disconnect=0.1"\n'))])
+    assert res.exit_code == 1 and "simulated rig only" in res.stderr
+    assert not (tmp_path / "new").exists()
 
 
 @pytest.mark.parametrize("body, words", [

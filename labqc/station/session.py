@@ -119,6 +119,10 @@ class RigSession:
         self.rig = load_rig(config.rig)
         self.spec = load_spec(config.spec)
         self._check_rig_against_spec()
+        if config.plan.sim and not config.port.startswith("sim://"):
+            raise LabqcError(f"the plan's [sim] options ({', '.join(config.plan.sim)}) "
+                             f"rehearse faults on the simulated rig only; the port is "
+                             f"{config.port}")
         self.lot_dir = Path(config.lot_dir)
         self.state = self._open_state()
         self.plan = Plan.from_dict(self.state.plan)
