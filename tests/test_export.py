@@ -131,6 +131,9 @@ def test_an_unfinished_recording_exports_with_a_warning(tmp_path):
     out = tmp_path / "k.csv"
     res = runner.invoke(app, ["export", str(p), "--csv", str(out)])
     assert res.exit_code == 0, res.output
+    assert "warning: " in res.output
     assert "is not a complete recording (status 'recording')" in res.output
+    res = runner.invoke(app, ["export", str(p), "--csv", str(out), "--overwrite", "-q"])
+    assert res.exit_code == 0 and "warning" not in res.output, res.output
     lines = out.read_text().splitlines()
     assert lines[0] == "time_s,position_m,valid,raw_distance_counts" and len(lines) == 301

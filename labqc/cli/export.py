@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from labqc.cli.common import check_out_file, clean_errors
+from labqc.cli.common import check_out_file, clean_errors, log
 
 
 @clean_errors
@@ -62,8 +62,8 @@ def export_cmd(
         typer.echo(f"wrote {path}: {table.n} rows ({cols})")
     status = table.meta.get("status")
     if status != "complete":
-        typer.echo(f"warning: {trace} is not a complete recording (status {status!r}); "
-                   f"all its samples were exported", err=True)
+        log.warning(f"{trace} is not a complete recording (status {status!r}); all its "
+                    f"samples were exported")
 
 
 def register(app: typer.Typer) -> None:
