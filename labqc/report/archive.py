@@ -55,9 +55,11 @@ def xmp_packet(meta: dict, created: _dt.datetime, producer: str, pdfa: bool = Tr
  <rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#">
   <rdf:Description rdf:about="" xmlns:dc="http://purl.org/dc/elements/1.1/">
    <dc:format>application/pdf</dc:format>
-   <dc:title><rdf:Alt><rdf:li xml:lang="x-default">{e.get('Title', '')}</rdf:li></rdf:Alt></dc:title>
+   <dc:title><rdf:Alt><rdf:li xml:lang="x-default">{e.get('Title', '')}</rdf:li></rdf:Alt>
+   </dc:title>
    <dc:creator><rdf:Seq><rdf:li>{e.get('Author', '')}</rdf:li></rdf:Seq></dc:creator>
-   <dc:description><rdf:Alt><rdf:li xml:lang="x-default">{e.get('Subject', '')}</rdf:li></rdf:Alt></dc:description>
+   <dc:description><rdf:Alt><rdf:li xml:lang="x-default">{e.get('Subject', '')}</rdf:li>
+   </rdf:Alt></dc:description>
   </rdf:Description>
   <rdf:Description rdf:about="" xmlns:xmp="http://ns.adobe.com/xap/1.0/">
    <xmp:CreateDate>{_iso(created)}</xmp:CreateDate>

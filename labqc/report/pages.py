@@ -2,10 +2,11 @@
 
 Order: cover (product, lot, verdict with reasons, date, operator, versions), rig and
 calibration (with the test conditions), lot summary (specimen and lot statistics, every
-trace's status), one page per specimen (u, v, a against time, the re-simulation overlay and
-the residuals), master curves with the specimens' points, identified parameters with
+trace's status), one page per specimen (:mod:`labqc.report.specimen`), master curves with the specimens' points, identified parameters with
 confidence intervals and verification, control charts with Cp/Cpk, provenance (input hashes,
-settings). ``docs/report.md`` explains how to read each page.
+settings). Each section starts on a new page (:func:`sections`), so runs of sections can be
+drawn in parallel processes (:mod:`labqc.report.pdf`). ``docs/report.md`` explains how to
+read each page.
 """
 
 from __future__ import annotations
@@ -15,15 +16,23 @@ from typing import Any
 
 import numpy as np
 
-from labqc.qc.result import LotResult, SpecimenResult, display
+from labqc.qc.result import LotResult, display
 from labqc.materials.registry import model_info
-from labqc.qc.spec import MEASURED_QUANTITIES, model_parameters
+from labqc.qc.spec import model_parameters
 from labqc.report.control import control_pages as _control_pages
 from labqc.report.layout import COLORS, Document
 from labqc.report.conditions import NOT_STATED, condition_rows
 from labqc.report.specimen import SHOWN, specimen_page
 from labqc.report.numbers import band_text, cv_percent, decimals, fixed
-from labqc.report.words import _LABEL, MAIN_QUANTITIES, WORDS, _disp_unit, _u  # noqa: F401
+from labqc.report.words import (  # noqa: F401
+    _LABEL,
+    MAIN_QUANTITIES,
+    WORDS,
+    _disp_unit,
+    _head,
+    _u,
+    _verdict_word,
+)
 from labqc.library import load_library
 
 __all__ = ["build_document", "MAIN_QUANTITIES"]
@@ -88,22 +97,6 @@ def _fmt(v, unit: str, digits: int = 4) -> str:
     return display(v, unit, digits)
 
 
-def _val(v, unit: str, digits: int = 4) -> str:
-    """The number in the display unit of ``unit`` (mm, ms, kPa), without the unit."""
-    if v is None or not isinstance(v, int | float) or not math.isfinite(v):
-        return "n/a"
-    f = {"m": 1e3, "s": 1e3, "Pa": 1e-3}.get(unit, 1.0)
-    return f"{v * f:.{digits}g}"
-
-
-def _head(q: str, unit: str, lines: int = 2) -> str:
-    """Column header: the label, then its display unit (on a second line by default)."""
-    du = _disp_unit(unit)
-    if du == "–":
-        return _LABEL.get(q, q)
-    return f"{_LABEL.get(q, q)}{chr(10) if lines == 2 else ' '}[{du}]"
-
-
 def _short(h: str | None, n: int = 16) -> str:
     return (h or "")[:n] + ("…" if h and len(h) > n else "")
 
@@ -114,10 +107,6 @@ def _quantities(r: LotResult) -> list[str]:
         if b.quantity not in qs:
             qs.append(b.quantity)
     return qs
-
-
-def _verdict_word(v: str) -> str:
-    return {"pass": "PASS", "fail": "FAIL", "incomplete": "INCOMPLETE"}.get(v, v.upper())
 
 
 # ------------------------------------------------------------------------------ cover
@@ -410,26 +399,6 @@ def _band_d(b, d: int) -> str:
         f"≥ {lo}" if b.min is not None else f"≤ {hi}")
 
 
-def _mean_s(st, unit: str) -> str:
-    if st.n == 0:
-        return "n/a"
-    f = {"m": 1e3, "s": 1e3, "Pa": 1e-3}.get(unit, 1.0)
-    if st.n == 1 or not math.isfinite(st.s):
-        return f"{st.mean * f:.4g}"
-    return f"{st.mean * f:.4g} ± {st.s * f:.2g}"
-
-
-def _band(b) -> str:
-    if b is None:
-        return "–"
-    lo = _fmt(b.min, b.unit) if b.min is not None else None
-    hi = _fmt(b.max, b.unit) if b.max is not None else None
-    return f"[{lo}, {hi}]" if lo and hi else (f">= {lo}" if lo else f"<= {hi}")
-
-
-# ------------------------------------------------------------------------------ specimen
-
-
 # ------------------------------------------------------------------------------ master curves
 
 
@@ -494,9 +463,10 @@ def _master_curve_page(doc: Document, r: LotResult) -> None:
                               color=col, ms=3.5)
         ax_u.set_ylabel("Π_u = u_ve / u_el", fontsize=9)
         ax_r.set_ylabel("Π_rest = v_final / V", fontsize=9)
-        for ax in (ax_u, ax_r):
+        for ax, loc in ((ax_u, "upper right"), (ax_r, "upper center")):
             ax.set_xlabel("Π_τθ = τ / θ", fontsize=9)
-            ax.legend(fontsize=8, frameon=False)
+            if len(ids) <= 8:  # beyond, a legend would hide the curves: one colour each
+                ax.legend(fontsize=8, frameon=False, loc=loc)
         doc.text(f"Library: {str(curves.get('path', '?')).rsplit('/', 1)[-1]}, fingerprint "
                  f"{_short(curves.get('fingerprint'), 24)}; Π_u and θ use the identified "
                  f"modulus (u_el, θ of the Hertz impact).", size=8, color=COLORS["grey"])

@@ -17,7 +17,7 @@ import numpy as np
 from labqc.qc.result import LotResult, SpecimenResult
 from labqc.report.layout import COLORS, Document
 from labqc.report.numbers import cv_percent, fixed
-from labqc.report.words import _u
+from labqc.report.words import _head, _u, _verdict_word
 
 __all__ = ["specimen_page", "residual_reading", "energy_curve"]
 
@@ -94,8 +94,6 @@ def _span(ax, lo, hi, label=None):
 
 
 def _table(doc: Document, s: SpecimenResult, dec: dict[str, int]) -> None:
-    from labqc.report.pages import _head
-
     shown = [q for q in SHOWN if any(math.isfinite(i.values.get(q, math.nan))
                                      for i in s.impacts if i.values)]
     rows, bold = [], set()
@@ -132,8 +130,6 @@ def _table(doc: Document, s: SpecimenResult, dec: dict[str, int]) -> None:
 
 def specimen_page(doc: Document, r: LotResult, s: SpecimenResult, dec: dict[str, int]) -> None:
     """The page of specimen ``s`` (``dec``: decimals per quantity, shared with the summary)."""
-    from labqc.report.pages import _verdict_word
-
     doc.new_page(f"Specimen {s.id}: {_verdict_word(s.status)}")
     _table(doc, s, dec)
     for c in s.checks:
@@ -167,13 +163,17 @@ def _plots(doc: Document, r: LotResult, s: SpecimenResult, valid) -> None:
     if bands:
         handles.append(Patch(color=_BAND, alpha=0.25, label="spec band"))
     doc.legend(handles, ncol=min(len(handles), 4))
-    # a row takes h + 0.64 in (space above, tick and axis labels); the reading below ~0.45 in
-    h = max(min((doc.remaining() - 2.5) / 3, 2.0), 1.05)
+    # rows 1-2 take h + 0.27 in, row 3 (with the x tick and axis labels) h + 0.64 in; the
+    # reading below ~0.45 in. Every time axis shares the bottom-left one's range and labels.
+    h = max(min((doc.remaining() - 1.7) / 3, 2.2), 1.05)
     rows = []
-    for _ in range(3):
+    for k in range(3):
         rows.append(doc.axes_grid(h, 2, gap=0.85, left=0.55))
-        doc.space(0.42)
-    (ax_u, ax_f), (ax_v, ax_e), (ax_a, ax_r) = rows
+        doc.space(0.05 if k < 2 else 0.42)
+    (ax_u, ax_r), (ax_v, ax_e), (ax_a, ax_f) = rows
+    for ax in (ax_u, ax_r, ax_v, ax_e):
+        ax.sharex(ax_a)
+        ax.tick_params(labelbottom=False)
     Vbar = s.stats["V"].mean if "V" in s.stats else math.nan
     noise, res_list = [], []
     for k, i in enumerate(valid):
@@ -256,8 +256,7 @@ def _plots(doc: Document, r: LotResult, s: SpecimenResult, valid) -> None:
     ax_e.set_ylabel("E = ∫F·v dt [mJ]", fontsize=8.5)
     ax_r.set_ylabel("u_meas − u_sim [µm]" if ident else "raw − smoothed [µm]", fontsize=8.5)
     ax_f.set_xlabel("u [mm]", fontsize=8.5)
-    for ax in (ax_u, ax_v, ax_a, ax_e, ax_r):
-        ax.set_xlabel("time from contact onset [ms]", fontsize=8.5)
+    ax_a.set_xlabel("time from contact onset [ms] (all but F(u))", fontsize=8.5)
     u_max = s.stats["u_max"].mean if "u_max" in s.stats else math.nan
     what = "residual" if ident else "raw − smoothed"
     line, _ok = residual_reading(res_list, sigma, u_max, what)

@@ -34,3 +34,15 @@ def _u(q: str, spec_model: str | None = None) -> str:
 
 def _disp_unit(unit: str) -> str:
     return {"m": "mm", "s": "ms", "Pa": "kPa", "1": "–", "": "–"}.get(unit, unit)
+
+
+def _head(q: str, unit: str, lines: int = 2) -> str:
+    """Column header: the label, then its display unit (on a second line by default)."""
+    du = _disp_unit(unit)
+    if du == "–":
+        return _LABEL.get(q, q)
+    return f"{_LABEL.get(q, q)}{chr(10) if lines == 2 else ' '}[{du}]"
+
+
+def _verdict_word(v: str) -> str:
+    return {"pass": "PASS", "fail": "FAIL", "incomplete": "INCOMPLETE"}.get(v, v.upper())
