@@ -109,6 +109,10 @@ def errors(idn, mat):
     return out, z
 
 
+#: refinement settings of the round trips (``--adaptive``: the behaviour before issue 15)
+REFINE_SETTINGS: dict = {}
+
+
 def run_scenario(model, scenario, n, rng, setup, quick):
     rows = []
     for k in range(n):
@@ -127,7 +131,8 @@ def run_scenario(model, scenario, n, rng, setup, quick):
             t0 = time.perf_counter()
             lid = identify_library(imps, model, setup, priors=pri)
             t1 = time.perf_counter()
-            rid = refine(imps, model, lid, setup, priors=pri)
+            rid = refine(imps, model, lid, setup, priors=pri,
+                         settings=RefineSettings(**REFINE_SETTINGS))
             t2 = time.perf_counter()
         except Exception as exc:  # report, do not hide
             rows.append({"error": f"{type(exc).__name__}: {exc}", "material": mat.params})
@@ -227,20 +232,23 @@ def refine_timing(setup_hs, setup_fe, repeats):
             pri = aux(mat) if model != "PL" else []
             lid = identify_library(imp, model, setup, priors=pri)
             runs = {name: [] for name, _ in REFINE_MODES}
+            cpu = {name: [] for name, _ in REFINE_MODES}
             res = {}
             for rep in range(repeats + 1):  # the first round warms the caches
                 for name, kw in REFINE_MODES:
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     res[name] = refine(imp, model, lid, setup, priors=pri,
                                        settings=RefineSettings(**kw))
                     if rep:
                         runs[name].append(time.perf_counter() - t0)
+                        cpu[name].append(time.process_time() - c0)
             for name, _ in REFINE_MODES:
                 r = res[name]
                 e, z = errors(r, mat)
                 out.append({"method": f"refine, {name}", "model": model, "specimen": label,
                             "tol": f"{r.refinement['tol']:.2g}",
                             "time": statistics.median(runs[name]),
+                            "cpu": statistics.median(cpu[name]),
                             "err": max(abs(v) for v in e.values()),
                             "z": max(abs(v) for v in z.values()),
                             "sims": str(r.refinement["n_simulations"])})
@@ -256,16 +264,21 @@ def main():
     ap.add_argument("--only", default=None, help="e.g. SRKV:C (one model and scenario)")
     ap.add_argument("--refine-timing", action="store_true",
                     help="only the refinement timing, both solver modes (issue 15)")
+    ap.add_argument("--adaptive", action="store_true",
+                    help="round trips with the refinement before issue 15 (adaptive solver)")
     a = ap.parse_args()
+    if a.adaptive:
+        REFINE_SETTINGS.update(REFINE_MODES[0][1])
     if a.refine_timing:
         setup_hs = RigSetup(friction_force=FRICTION)
         setup_fe = RigSetup(friction_force=FRICTION, thickness=0.1, radius=0.4)
         lines = [f"Machine: {machine()}", "",
-                 "| method | model | specimen | tol | time | largest error | largest z | "
-                 "simulations |", "|---|---|---|---|---|---|---|---|"]
+                 "| method | model | specimen | tol | wall | CPU | largest error | largest z | "
+                 "simulations |", "|---|---|---|---|---|---|---|---|---|"]
         for r in refine_timing(setup_hs, setup_fe, a.repeats):
             lines.append(f"| {r['method']} | {r['model']} | {r['specimen']} | {r['tol']} | "
-                         f"{r['time']:.2f} s | {r['err']:.2g} | {r['z']:.2f} | {r['sims']} |")
+                         f"{r['time']:.2f} s | {r['cpu']:.2f} s | {r['err']:.2g} | "
+                         f"{r['z']:.2f} | {r['sims']} |")
             print(lines[-1], flush=True)
         print("\n".join(lines))
         return

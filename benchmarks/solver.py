@@ -3,6 +3,7 @@
 For each model (at Π_τθ = 1 and a mid shape parameter) and several ``tol``:
 - labqc fast path (Dirichlet series, numba, adaptive steps);
 - the O(n²) reference path (exact convolution with closed-form ∫J, same steps);
+- the smooth fitting mode (``labqc.solvers.smooth``) planned at τ 10 % off;
 - a straightforward vectorised-numpy implementation (``numpy_peer.py``: Prony elements,
   fixed step), swept over its step count.
 Error = max over u_max, a_max, t_contact (relative) and v_final (relative to V) against a
@@ -26,6 +27,7 @@ from numpy_peer import simulate_numpy  # noqa: E402
 
 from labqc.materials import material  # noqa: E402
 from labqc.solvers import Impactor, hertz_scales, simulate  # noqa: E402
+from labqc.solvers.smooth import simulate_smooth, smooth_plan  # noqa: E402
 
 R, M, V, E = 0.025, 6.28, 0.285, 165e3
 IMP = Impactor(R=R, M=M, V=V)
@@ -96,6 +98,13 @@ def main(quick=False):
                          f"{rf.settings['n_steps']} |")
             lines.append(f"| {name} | O(n²) reference | tol={tol:.0e} | {er:.2e} | "
                          f"{tr * 1e3:.3f} | {rr.settings['n_steps']} |")
+            # smooth fitting mode, planned at tau 10 % off (a fit's situation)
+            plan = smooth_plan(material(name, **{**params, "tau": 0.9 * params["tau"]}), IMP,
+                               tol=tol)
+            ts_, rs_ = timed(lambda mat=mat, plan=plan: simulate_smooth(mat, IMP, plan), reps)
+            lines.append(f"| {name} | labqc smooth (plan at 0.9 τ) | tol={tol:.0e} | "
+                         f"{err(feats(rs_), ref):.2e} | {ts_ * 1e3:.3f} | "
+                         f"{rs_.settings['n_steps']} |")
             # numpy peer time at the same error: log-log interpolation over its sweep
             pe = np.array([p[0] for p in peer])
             pt = np.array([p[1] for p in peer])

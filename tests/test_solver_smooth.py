@@ -71,22 +71,29 @@ def test_velocity_and_friction_enter_smoothly():
         assert err <= 1e-3, f"{field_}: differences vs Jacobian {err:.2g} > 1e-3"
 
 
+_REFERENCE: dict = {}  # adaptive runs at tol 1e-6, shared by both tolerances
+
+
 @pytest.mark.parametrize("mat", [SRKV(E_inf=165e3, gamma=0.97, tau=0.76),
                                  LogCreep(E0=3e6, lam=2.0, tau=5e-3),
                                  PowerLaw(E0=3e5, beta=0.4, tau=0.05)])
 @pytest.mark.parametrize("tol", [1e-3, 1e-4])
 def test_accuracy_against_the_adaptive_solver(mat, tol):
-    """At the plan's parameters and up to ±20 % away from them (one parameter at a time),
-    the features are within tol of the adaptive solver at tol 1e-6 (v_final: tol·V)."""
+    """±20 % away from the plan's parameters (one parameter at a time), the features are
+    within tol of the adaptive solver at tol 1e-6 (v_final: tol·V); the plan point itself:
+    test_fe_plan_matches_the_adaptive_fe_run."""
     plan = smooth_plan(mat, IMP, tol=tol)
     for name in [n for n in mat.params if n != "nu"]:
-        for fac in (1.0, 0.8, 1.2):
+        for fac in (0.8, 1.2):
             x = mat.params[name] * fac
             if name in ("gamma", "beta"):
                 x = min(x, 0.99)
             m = dataclasses.replace(mat, **{name: x})
             r = simulate_smooth(m, IMP, plan)
-            ref = simulate(m, IMP, tol=1e-6)
+            key = (m.name, tuple(sorted(m.params.items())))
+            if key not in _REFERENCE:
+                _REFERENCE[key] = simulate(m, IMP, tol=1e-6)
+            ref = _REFERENCE[key]
             for k in ("u_max", "t_u", "a_max", "t_contact"):
                 e = abs(getattr(r, k) / getattr(ref, k) - 1.0)
                 assert e <= tol, f"{k} at {name} x {fac}: {e:.2g} > tol {tol:g}"
