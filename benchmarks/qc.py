@@ -102,27 +102,32 @@ def scale(args) -> None:
             run_qc(demo.lot, lots[0][2], out=tmp / "warm" / "w.pdf", register=None, pdf=False,
                    **opts)  # warm-up: worker start-up, imports, caches
             for lname, lot, spec, n, reps in lots:
-                out = {}
+                runs = {False: [], True: []}  # (wall, report_s, result) of every run
                 for pdf in (False, True):
-                    walls, last = [], None
                     for _ in range(reps):
                         t0 = time.perf_counter()
-                        last = run_qc(lot, spec, out=tmp / "out" / f"{lname[:4]}.pdf",
-                                      register=None, pdf=pdf, **opts)
-                        walls.append(time.perf_counter() - t0)
-                    out[pdf] = (statistics.median(walls), last)
-                wall0, res0 = out[False]
-                wall1, res1 = out[True]
-                rep = res1.provenance.get("timing", {}).get("report_s", float("nan"))
+                        res = run_qc(lot, spec, out=tmp / "out" / f"{lname[:4]}.pdf",
+                                     register=None, pdf=pdf, **opts)
+                        wall = time.perf_counter() - t0
+                        rep = res.provenance.get("timing", {}).get("report_s", 0.0)
+                        runs[pdf].append((wall, rep, res))
+                wall0 = statistics.median(w for w, _, _ in runs[False])
+                wall1 = statistics.median(w for w, _, _ in runs[True])
+                rep = statistics.median(r for _, r, _ in runs[True])
+                rest = statistics.median(w - r for w, r, _ in runs[True])  # same runs
+                res0 = runs[False][-1][2]
                 rows.append((lname, n, bname, res0.provenance.get("workers"), wall0, wall1, rep,
-                             rep / (wall1 - rep), n / wall0, res0.verdict))
+                             rep / rest, n / wall0, res0.verdict))
                 print(f"{lname:<14} {bname:<30} without PDF {wall0:7.2f} s, with PDF "
-                      f"{wall1:7.2f} s (report {rep:6.2f} s = {rep / (wall1 - rep):.2f} x the "
-                      f"rest); {n / wall0:.1f} traces/s; verdict {res0.verdict}")
+                      f"{wall1:7.2f} s (report {rep:6.2f} s = {rep / rest:.2f} x the rest of "
+                      f"that run); {n / wall0:.1f} traces/s; verdict {res0.verdict}",
+                      flush=True)
     lines = ["# labqc qc at production scale (benchmarks/qc.py --scale)", "", info, "",
              f"run_qc wall time, register off; after one warm-up run per backend; demo lot: "
-             f"median of {args.repeats}, {lots[1][0]}-trace lot: one run. Writing the "
-             f"synthetic lot (not timed): {t_write:.0f} s.", "",
+             f"median of {args.repeats}, {lots[1][0]}: one run. 'report' is "
+             "provenance.timing.report_s of the runs with the PDF, 'report / rest' its ratio to "
+             "the rest of the same run. Writing the synthetic lot (not timed): "
+             f"{t_write:.0f} s.", "",
              "| lot | traces | backend | workers | without PDF [s] | with PDF [s] | "
              "report [s] | report / rest | traces/s (no PDF) | verdict |",
              "|---|---|---|---|---|---|---|---|---|---|"]
