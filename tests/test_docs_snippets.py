@@ -5,9 +5,11 @@ Rules:
 * fenced blocks tagged ``bash``, ``sh`` or ``python`` are run; blocks tagged ``console``,
   ``text``, ``toml``, ``json`` (or untagged) are shown, not run;
 * a block whose line above (blank lines aside) is ``<!-- no-run: reason -->`` is skipped;
-* a block whose line above is ``<!-- slow: reason -->`` runs only with ``LABQC_DOCS_SLOW=1``
-  (for blocks of minutes; none is marked today: all blocks together take about 80 s of CPU,
-  most of it the first FE compliance matrices and numba compilations of the session);
+* a block whose line above is ``<!-- slow: reason -->`` runs only in CI (``CI`` set, as CI
+  services do) or with ``LABQC_DOCS_SLOW=1``; a developer's run skips it. The other blocks
+  together take about 85 s of CPU (most of it the session's first FE compliance matrices and
+  numba compilations); the one slow block (design.md's finite-specimen design by simulation)
+  about 70 s more;
 * the guides whose ``bash`` blocks ``tests/test_demo_docs.py`` runs (with checks of what they
   write) are not run twice;
 * one file's blocks run in order in one fresh working folder holding the repository's
@@ -36,7 +38,8 @@ ROOT = Path(__file__).resolve().parent.parent
 RUN = {"bash", "sh", "python"}
 SHOWN = {"console", "text", "toml", "json", ""}
 TIMEOUT = float(os.environ.get("LABQC_DOCS_TIMEOUT", "300"))
-SLOW = os.environ.get("LABQC_DOCS_SLOW", "") not in ("", "0")
+SLOW = any(os.environ.get(k, "") not in ("", "0", "false")
+           for k in ("LABQC_DOCS_SLOW", "CI"))
 _FENCE = re.compile(r"^(?P<indent>[ ]{0,3})(?P<fence>`{3,}|~{3,})[ \t]*(?P<info>[^`\n]*)$")
 _MARK = re.compile(r"^<!--\s*(?P<kind>no-run|slow)\s*:\s*(?P<why>.*?)\s*-->\s*$")
 
@@ -153,13 +156,15 @@ def test_doc_code_blocks_run(path, tmp_path):
         pytest.skip(f"{path.name}: its bash blocks run in tests/test_demo_docs.py")
     work = _workdir(tmp_path)
     env = _env(work)
-    times = []
+    times, slow = [], []
     for b in todo:
         if b.mark == "slow" and not SLOW:
-            continue  # later blocks that need its output must be marked slow too
+            slow.append(b.line)  # later blocks that need its output must be marked slow too
+            continue
         times.append((b.line, *run_block(b, work, env)))
     print(f"\n{path.name}: " + ", ".join(f"line {ln} {dt:.1f} s ({dc:.1f} s CPU)"
-                                         for ln, dt, dc in times))
+                                         for ln, dt, dc in times)
+          + (f"; slow, not run (LABQC_DOCS_SLOW=1 runs them): lines {slow}" if slow else ""))
 
 
 # ----------------------------------------------------------------- the extractor itself
