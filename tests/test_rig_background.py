@@ -51,25 +51,25 @@ def test_ctrl_c_during_a_shot_keeps_the_lot_and_resumes(tmp_path):
                          stderr=subprocess.PIPE, text=True, env=env)
     t0 = time.monotonic()
     seen = ""
-    while "S1_1.h5: firing" not in seen:  # warm-up first; then the shot at the real pace
-        line = p.stderr.readline()
-        assert line or p.poll() is None, seen
-        seen += line
+    while "recording t=" not in seen:  # warm-up, firing, then the live line of the recording
+        ch = p.stderr.read(1)
+        assert ch or p.poll() is None, seen
+        seen += ch
         assert time.monotonic() - t0 < 240, seen
-    time.sleep(0.5)  # inside the pre-trigger (0.2 s) + recording (~0.6 s) of the first shot
-    p.send_signal(signal.SIGINT)
+    p.send_signal(signal.SIGINT)  # during the recording of the first shot
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, seen + err
     assert "interrupted" in err and "run the same command again to resume" in err
+    assert "is kept as excluded/S1_1.h5" in err
     assert out.strip() == ""  # no verdict for an interrupted shot
     state = load_state(lot)
     att = state.attempts[0]
     assert att.verdict == "REPEAT" and att.reasons == ["interrupted during the shot"]
     assert not list(lot.glob("*.h5"))  # nothing half-recorded left in the lot
-    if att.outcome == "excluded":  # the file was open: kept, marked incomplete
-        assert read_root_attrs(lot / "excluded" / "S1_1.h5")["status"] == "incomplete"
-    else:
-        assert att.outcome == "interrupted" and att.file == ""
+    # the file was being recorded: kept, marked incomplete by the acquisition, set aside
+    assert att.outcome == "excluded" and "interrupted" in att.excluded_why
+    rec = read_root_attrs(lot / "excluded" / "S1_1.h5")
+    assert rec["status"] == "incomplete" and "SIGINT" in rec["end_reason"]
     # the same command again: resumes, fires the two shots still missing
     r = subprocess.run([*cmd, "--port", "sim://laser?realtime=0"], capture_output=True,
                        text=True, env=env, timeout=240)
