@@ -110,6 +110,11 @@ class AnalysisLimits:
     onset_p_bounds : (float, float)
         Admissible exponents of the onset departure ``s^p`` (sphere or paraboloid on a
         linear viscoelastic specimen: 3 to 3.5 in theory; margin for the two-term fit).
+    onset_model_error_rel : float
+        Without a surface reference, a model error of the onset of this fraction of the
+        contact time in quadrature (the departure law misplaces a soft onset by a time of
+        the contact's scale: 0.1-0.2 ms at 5 kHz on the 100 mm block, where the sample
+        floor alone left u_max covered 76 %).
     onset_sensitivity_fraction : float
         Without a surface reference the onset is fitted again over this fraction of the
         loading the main fit uses; the change of t0 enters its uncertainty (the model
@@ -202,6 +207,7 @@ class AnalysisLimits:
     onset_warn_samples: float = 0.5
     onset_p_bounds: tuple[float, float] = (2.5, 5.0)
     onset_sensitivity_fraction: float = 0.85
+    onset_model_error_rel: float = 0.002
     separation_model_error: float = 1.0
     separation_model_error_rel: float = 0.005
     separation_pilot_error: float = 4.0

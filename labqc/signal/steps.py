@@ -978,18 +978,21 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
 
     sig_a = ap.sigma_x * noise_gain(w.k, s.order, 2) / dt ** 2
     sig_u0 = ap.sigma_x * noise_gain(w.k, s.order, 0)
-    x_s_std = abs(on.V) * on.t0_std if on.method == "departure fit" else 0.0
+    t0_std = on.t0_std
+    if on.method == "departure fit":  # the departure law's model error at the contact's scale
+        t0_std = math.hypot(t0_std, lim.onset_model_error_rel * (rb.t_sep - on.t0))
+    x_s_std = abs(on.V) * t0_std if on.method == "departure fit" else 0.0
     unc = {
         "V": on.V_std,
         "friction_decel": ap.friction_std,
         "u_max": math.sqrt(spread("u_max") ** 2 + sig_u0 ** 2 + x_s_std ** 2),
-        "t_u": math.sqrt(spread("t_u") ** 2 + on.t0_std ** 2
+        "t_u": math.sqrt(spread("t_u") ** 2 + t0_std ** 2
                          + (lim.t_u_resolution * dt) ** 2),
         "a_max": math.sqrt(_a_max_bias(w, spread("a_max")) ** 2 + sig_a ** 2),
-        "t_a": math.sqrt(spread("t_a") ** 2 + on.t0_std ** 2
+        "t_a": math.sqrt(spread("t_a") ** 2 + t0_std ** 2
                          + (lim.t_a_resolution * dt) ** 2),
         "v_final": rb.v_final_std,
-        "t_contact": math.hypot(on.t0_std, rb.t_sep_std),
+        "t_contact": math.hypot(t0_std, rb.t_sep_std),
     }
     e = rb.v_final / on.V
     unc["restitution"] = abs(e) * math.hypot(unc["v_final"] / rb.v_final, on.V_std / on.V)
