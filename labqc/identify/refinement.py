@@ -49,6 +49,7 @@ from labqc.identify.verification import simulated_position
 from labqc.signal.smoothing import noise_gain
 from labqc.solvers import Impactor, simulate
 from labqc.solvers.hertz import hertz_scales
+from labqc.solvers.smooth import simulate_smooth, smooth_plan
 
 __all__ = ["RefineSettings", "refine", "data_tolerance"]
 
@@ -245,7 +246,6 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
 
     from labqc.fe.compliance import DEFAULT_RESOLUTION
     from labqc.solvers.layer import resolution_for_tol, simulate_layer
-    from labqc.solvers.smooth import simulate_smooth, smooth_plan
 
     t_begin = time.perf_counter()
     s = settings or RefineSettings()

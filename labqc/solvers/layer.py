@@ -55,6 +55,7 @@ from labqc.solvers._stepping import (
     _store,
     _trial_action,
 )
+from labqc.solvers._smooth_kernels import _friction_done, _friction_impulses, _record
 from labqc.solvers.hertz import hertz_scales
 from labqc.solvers.mdr import _finish, estimate_scales, settings_for_tol
 from labqc.solvers.types import Impactor, ImpactResult, Specimen
@@ -205,6 +206,131 @@ def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, 
     st[S_NREC] = n_rec
     st[S_LANDING] = 1.0 if landing else 0.0
     st[S_RESTING] = 1.0 if resting else 0.0
+    return status
+
+
+@njit(cache=True)
+def _run_fe_fixed(C, phir, m, rnode, J0, Ji, lam, inv_eta, M, fric, grid, dt_ext, t_limit,
+                  V, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, psi_rec, counts, L, W, sw):
+    """Finite-specimen (condensed FE) impact on the given step sequence; see
+    :func:`_run_mdr_fixed`. ``L, W, sw``: factors of ``C[:m, :m]``
+    (:func:`labqc.fe._lcp_kernels._leading_factors`), reused by every contact solve.
+    ``counts`` receives [records, LCP iterations, friction iterations]."""
+    n = C.shape[0]
+    K = Ji.size
+    cap = t_rec.size
+    E = np.empty(K)
+    B = np.empty(K)
+    f = np.zeros(n)
+    phi = np.zeros((n, K))
+    zeta = np.zeros(n)
+    active = np.zeros(m, dtype=np.bool_)
+    trial = np.empty(m, dtype=np.bool_)
+    h = np.empty(n)
+    Ch = np.empty(m)
+    A = np.empty((m, m))
+    qv = np.empty(m)
+    x = np.empty(m)
+    w = np.empty(m)
+    t = 0.0
+    u = 0.0
+    v = V
+    ac = 0.0
+    n_rec = 1
+    kgrid = 0
+    n_lcp = 0
+    n_fric = 0
+    n_f = 0  # nodes that carried force so far (the rest have no history)
+    status = ST_SEPARATED
+    while True:
+        if n_rec >= cap:
+            status = ST_OUTPUT_FULL
+            break
+        if t >= t_limit:
+            status = ST_TIME_LIMIT
+            break
+        if kgrid + 1 < grid.size:
+            dt = grid[kgrid + 1] - grid[kgrid]
+        else:
+            dt = dt_ext
+        c0 = _exp_integrator(dt, J0, Ji, lam, inv_eta, E, B)
+        for j in range(n_f):
+            h[j] = _history(j, dt, f, zeta, phi, Ji, E, B, inv_eta)
+        for i in range(m):
+            sacc = 0.0
+            for j in range(n_f):
+                sacc += C[i, j] * h[j]
+            Ch[i] = sacc
+        base = u + dt * v + 0.25 * dt * dt * ac
+        kappa = 0.25 * dt * dt / M
+        for i in range(m):
+            for j in range(m):
+                A[i, j] = c0 * C[i, j] + kappa
+        s = dt if v > 0.0 else 0.0
+        F = 0.0
+        d = 0.0
+        v_new = v
+        ac_new = 0.0
+        psi = 0.0
+        failed = False
+        for _ in range(60):
+            n_fric += 1
+            imp, mom = _friction_impulses(fric, dt, s)
+            upred = base - mom / M
+            qmin = math.inf
+            for i in range(m):
+                qv[i] = Ch[i] + phir[i] - upred
+                if qv[i] < qmin:
+                    qmin = qv[i]
+                trial[i] = active[i]
+            it = _lcp_bpp_rank1(A, qv, trial, x, w, 1e-13, 10 * m + 50, L, W, sw, c0, kappa)
+            if it < 0:
+                failed = True
+                break
+            n_lcp += it
+            F = 0.0
+            for i in range(m):
+                F += x[i]
+            d = upred - kappa * F
+            psi = -qmin - kappa * F
+            ac_new = -F / M
+            v_new = v + 0.5 * dt * (ac + ac_new) - imp / M
+            done, s = _friction_done(fric, v, v_new, dt, s)
+            if done:
+                break
+        if failed:
+            status = ST_LCP
+            break
+        if x[m - 1] > 0.0:
+            status = ST_ZONE_FULL if m == n else ST_EDGE
+            break
+        if v <= 0.0 and v_new > 0.0:
+            status = ST_STUCK
+            break
+        crad = 0.0
+        for j in range(m):
+            fn = x[j]
+            _advance(j, fn, dt, f, zeta, phi, E, B, inv_eta)
+            active[j] = trial[j]
+            if fn > 0.0:
+                crad = rnode[j]
+                if j + 1 > n_f:
+                    n_f = j + 1
+        t += dt
+        kgrid += 1
+        F_old = F_rec[n_rec - 1]
+        u = d
+        v = v_new
+        ac = ac_new
+        _record(n_rec, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, psi_rec, t, u, v, F, crad,
+                psi, fric, M)
+        n_rec += 1
+        if F <= 0.0 and F_old > 0.0 and v < 0.0:
+            status = ST_SEPARATED
+            break
+    counts[0] = n_rec
+    counts[1] = n_lcp
+    counts[2] = n_fric
     return status
 
 

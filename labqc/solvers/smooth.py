@@ -34,8 +34,11 @@ import numpy as np
 
 from labqc._version import __version__
 from labqc.errors import LabqcError, NoReboundError, SimulationError
+from labqc.materials.dirichlet import shape_values
+from labqc.materials.registry import model_info
 from labqc.solvers import _smooth_kernels as SK
 from labqc.solvers.hertz import hertz_scales
+from labqc.solvers.mdr import _finish, _profile, settings_for_tol, simulate_halfspace
 from labqc.solvers.types import Impactor, ImpactResult, Specimen
 
 __all__ = ["SmoothPlan", "smooth_plan", "simulate_smooth"]
@@ -103,13 +106,9 @@ def _series_basis(material, settings):
     """Retardation times and fit rows (units of τ) of the planning run's fitted series."""
     if material._exact_dirichlet() is not None:
         return None
-    from labqc.materials.registry import model_info
-
     t_min, t_max = settings["prony_window"]
     rtol = settings.get("prony_rtol")
     if rtol is None:
-        from labqc.solvers.mdr import settings_for_tol
-
         rtol = settings_for_tol(settings["tol"])["prony_rtol"]
     ser = material.dirichlet(t_min, t_max, rtol=rtol)
     tau = float(material.tau)
@@ -129,9 +128,6 @@ def _series(material, plan: SmoothPlan, t_lo: float, t_hi: float):
         return (float(ser.J0), np.ascontiguousarray(ser.J_i, float),
                 np.ascontiguousarray(ser.lam_i, float), float(ser.inv_eta),
                 float(ser.max_rel_error))
-    from labqc.materials.dirichlet import shape_values
-    from labqc.materials.registry import model_info
-
     x_lam, x_rows, x_hi, fluid = plan.series
     info = model_info(material.name)
     shape = shape_values(material)
@@ -175,7 +171,6 @@ def smooth_plan(material, impactor: Impactor, specimen: Specimen | None = None,
     SmoothPlan
     """
     from labqc.solvers.layer import finite_size_effect, simulate_layer
-    from labqc.solvers.mdr import simulate_halfspace
 
     if not isinstance(impactor, Impactor):
         raise LabqcError("impactor must be a labqc.solvers.Impactor")
@@ -277,8 +272,6 @@ def simulate_smooth(material, impactor: Impactor, plan: SmoothPlan,
     SimulationError
         No rebound, edge of the sphere or of the plan's FE contact zone reached.
     """
-    from labqc.solvers.mdr import _finish, _profile
-
     if not isinstance(impactor, Impactor):
         raise LabqcError("impactor must be a labqc.solvers.Impactor")
     if (impactor.R, impactor.M, impactor.shape) != (plan.R, plan.M, plan.shape):
@@ -325,6 +318,7 @@ def simulate_smooth(material, impactor: Impactor, plan: SmoothPlan,
                 continue
         else:
             from labqc.fe.contact import indenter_gap
+            from labqc.solvers.layer import _run_fe_fixed
 
             comp = plan.compliance
             phir_all = indenter_gap(comp.r, R, impactor.shape)
@@ -335,7 +329,7 @@ def simulate_smooth(material, impactor: Impactor, plan: SmoothPlan,
             phir = np.ascontiguousarray(np.where(reach, phir_all, 0.0))
             # the compliance is for E = 1 Pa; J carries the modulus
             L, W, sw = _factors(plan, m)
-            status = SK._run_fe_fixed(
+            status = _run_fe_fixed(
                 np.ascontiguousarray(comp.C), phir, m, np.ascontiguousarray(comp.r), J0, Ji,
                 lam, inv_eta, M, fric, grid, dt_ext, t_limit, V, rec["t"], rec["u"],
                 rec["v"], rec["a"], rec["F"], rec["c"], rec["psi"], counts, L, W, sw)
