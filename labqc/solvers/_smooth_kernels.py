@@ -67,6 +67,19 @@ def _friction_done(fric, v, v_new, dt, s):
 
 
 @njit(cache=True)
+def _next_step(n_rec, cap, t, t_limit, grid, kgrid, dt_ext):
+    """(status, dt) of the next fixed step: ST_OUTPUT_FULL / ST_TIME_LIMIT to stop, else -1
+    and the step from the grid (``dt_ext`` past its end)."""
+    if n_rec >= cap:
+        return ST_OUTPUT_FULL, 0.0
+    if t >= t_limit:
+        return ST_TIME_LIMIT, 0.0
+    if kgrid + 1 < grid.size:
+        return -1, grid[kgrid + 1] - grid[kgrid]
+    return -1, dt_ext
+
+
+@njit(cache=True)
 def _record(n, t_rec, u_rec, v_rec, a_rec, F_rec, c_rec, psi_rec, t, u, v, F, c, psi, fric, M):
     """Record an accepted step (deceleration with the friction of the final direction)."""
     fs_end = fric if v > 0.0 else -fric
@@ -100,16 +113,10 @@ def _run_mdr_fixed(g, z, q, phi, zeta, J0, Ji, lam, inv_eta, one_m_nu2, M, fric,
     n_fric = 0
     status = ST_SEPARATED
     while True:
-        if n_rec >= cap:
-            status = ST_OUTPUT_FULL
+        stop, dt = _next_step(n_rec, cap, t, t_limit, grid, kgrid, dt_ext)
+        if stop >= 0:
+            status = stop
             break
-        if t >= t_limit:
-            status = ST_TIME_LIMIT
-            break
-        if kgrid + 1 < grid.size:
-            dt = grid[kgrid + 1] - grid[kgrid]
-        else:
-            dt = dt_ext
         c0 = one_m_nu2 * _exp_integrator(dt, J0, Ji, lam, inv_eta, E, B)
         for j in range(n_touch):
             z[j] = g[j] + one_m_nu2 * _history(j, dt, q, zeta, phi, Ji, E, B, inv_eta)

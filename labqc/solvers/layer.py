@@ -55,7 +55,12 @@ from labqc.solvers._stepping import (
     _store,
     _trial_action,
 )
-from labqc.solvers._smooth_kernels import _friction_done, _friction_impulses, _record
+from labqc.solvers._smooth_kernels import (
+    _friction_done,
+    _friction_impulses,
+    _next_step,
+    _record,
+)
 from labqc.solvers.hertz import hertz_scales
 from labqc.solvers.mdr import _finish, estimate_scales, settings_for_tol
 from labqc.solvers.types import Impactor, ImpactResult, Specimen
@@ -81,6 +86,22 @@ ST_LCP = 9
 S_T, S_U, S_V, S_UDD, S_DT, S_NREC, S_LANDING, S_RESTING, S_EPS, S_USCALE = range(10)
 S_DTMIN, S_DTMAX, S_TLIMIT, S_TFIT, S_NREJ, S_NLCP, S_VREST, S_FREST, S_DTSEP = range(10, 19)
 N_STATE = 19
+
+
+@njit(cache=True)
+def _accept_forces(x, m, dt, f, zeta, phi, E, B, inv_eta, active, trial, rnode):
+    """Accept the nodal forces x of a step: histories, warm-start set. Returns the contact
+    radius (outermost loaded node) and that node's index (-1: none)."""
+    crad = 0.0
+    last = -1
+    for j in range(m):
+        fn = x[j]
+        _advance(j, fn, dt, f, zeta, phi, E, B, inv_eta)
+        active[j] = trial[j]
+        if fn > 0.0:
+            crad = rnode[j]
+            last = j
+    return crad, last
 
 
 @njit(cache=True)
@@ -177,13 +198,7 @@ def _run_layer(C, phir, m, f, phi, zeta, active, J0, Ji, lam, inv_eta, M, fric, 
         if action == ACT_RETRY:
             continue
         # --- accept ---------------------------------------------------------------------------
-        crad = 0.0
-        for j in range(m):
-            fn = x[j]
-            _advance(j, fn, dt, f, zeta, phi, E, B, inv_eta)
-            active[j] = trial[j]
-            if fn > 0.0:
-                crad = rnode[j]
+        crad, _ = _accept_forces(x, m, dt, f, zeta, phi, E, B, inv_eta, active, trial, rnode)
         t += dt
         was_landing = landing
         landing = False
@@ -243,16 +258,10 @@ def _run_fe_fixed(C, phir, m, rnode, J0, Ji, lam, inv_eta, M, fric, grid, dt_ext
     n_f = 0  # nodes that carried force so far (the rest have no history)
     status = ST_SEPARATED
     while True:
-        if n_rec >= cap:
-            status = ST_OUTPUT_FULL
+        stop, dt = _next_step(n_rec, cap, t, t_limit, grid, kgrid, dt_ext)
+        if stop >= 0:
+            status = stop
             break
-        if t >= t_limit:
-            status = ST_TIME_LIMIT
-            break
-        if kgrid + 1 < grid.size:
-            dt = grid[kgrid + 1] - grid[kgrid]
-        else:
-            dt = dt_ext
         c0 = _exp_integrator(dt, J0, Ji, lam, inv_eta, E, B)
         for j in range(n_f):
             h[j] = _history(j, dt, f, zeta, phi, Ji, E, B, inv_eta)
@@ -307,15 +316,9 @@ def _run_fe_fixed(C, phir, m, rnode, J0, Ji, lam, inv_eta, M, fric, grid, dt_ext
         if v <= 0.0 and v_new > 0.0:
             status = ST_STUCK
             break
-        crad = 0.0
-        for j in range(m):
-            fn = x[j]
-            _advance(j, fn, dt, f, zeta, phi, E, B, inv_eta)
-            active[j] = trial[j]
-            if fn > 0.0:
-                crad = rnode[j]
-                if j + 1 > n_f:
-                    n_f = j + 1
+        crad, last = _accept_forces(x, m, dt, f, zeta, phi, E, B, inv_eta, active, trial,
+                                    rnode)
+        n_f = max(n_f, last + 1)
         t += dt
         kgrid += 1
         F_old = F_rec[n_rec - 1]
