@@ -53,6 +53,7 @@ def session_latency(lot_dir: Path, specimens: int, shots: int, refine: bool) -> 
     lat = [r["latency_s"] for r in shots_]
     return {"latency": lat, "refined": [r["latency_s"] for r in ref],
             "verdicts": [r["verdict"] for r in shots_], "lot": lot["verdict"],
+            "lot_reasons": lot["reasons"],
             "lot_s": lot["time_s"], "wall": wall}
 
 
@@ -105,6 +106,8 @@ def main() -> None:
                       f"({len(r['refined'])} records)")
             print(f"  verdicts {' '.join(r['verdicts'])}; lot {r['lot']} (judged in "
                   f"{r['lot_s']:.2f} s); session wall {r['wall']:.1f} s incl. warm-up")
+            for why in r["lot_reasons"]:
+                print(f"  lot reason: {why}")
         trace = next((tmp / "lot-False").glob("S1_1.h5"))
         t = cold_startups(trace, a.cold)
     base = statistics.median(t["bare import numpy, scipy, h5py, numba"])
