@@ -338,7 +338,7 @@ def main():
               "(refine); error = largest parameter error (gamma absolute, others relative).", "",
               "| method | model | specimen | tol | time | largest error | simulations |",
               "|---|---|---|---|---|---|---|"]
-    for r in timing(setup_hs, setup_fe, a.repeats, a.quick):
+    for r in ([] if a.only else timing(setup_hs, setup_fe, a.repeats, a.quick)):
         t = f"{1e3 * r['time']:.1f} ms" if r["time"] < 1 else f"{r['time']:.2f} s"
         r["method"] += f" (z {r['z']:.2f})" if "z" in r else ""
         lines.append(f"| {r['method']} | {r['model']} | {r['specimen']} | {r['tol']} | {t} | "
