@@ -20,6 +20,7 @@ from labqc.errors import LabqcError
 from labqc.io import read_record_h5, read_trace
 
 RIG = reference_rig_path()
+RATE = load_rig(RIG).sensor.sample_rate  # the reference rig's measuring rate [Hz]
 FAST = "realtime=0&contact=hertz&foam=ELASTIC&E=165e3"  # quick elastic shots for most tests
 
 
@@ -41,9 +42,9 @@ def test_clean_shot_against_simulation_truth(tmp_path):
     assert np.all(rec.raw["distance"][bad] == 262077)
     assert bad.size == 0 or (bad[0] > np.nanargmax(rec.position) and
                              np.all(np.diff(bad) == 1) and bad[-1] == rec.time.size - 1)
-    n_pre = round(0.2 * 1200)
+    n_pre = round(0.2 * RATE)
     assert res.fire_index == n_pre and rec.time[n_pre] == 0.0
-    np.testing.assert_allclose(np.diff(rec.time), 1 / 1200, rtol=1e-9,
+    np.testing.assert_allclose(np.diff(rec.time), 1 / RATE, rtol=1e-9,
                                err_msg="uniform time base from the counter")
     c = rec.raw["counter"].astype(np.int64)
     assert np.all(np.diff(c) % (1 << 18) == 1), "counter-verified: no sample lost"
@@ -97,7 +98,7 @@ def test_faults_are_counted_and_flagged_not_numbers(tmp_path):
     lost_logged = sum(int(f["detail"].split()[0]) for f in rec.faults if f["kind"] == "lost")
     assert lost_logged == gaps
     dt = np.diff(rec.time)
-    np.testing.assert_allclose(dt[np.diff(c) == 1], 1 / 1200, rtol=1e-9)
+    np.testing.assert_allclose(dt[np.diff(c) == 1], 1 / RATE, rtol=1e-9)
 
 
 def test_disconnect_mid_shot_keeps_partial_file(tmp_path):
@@ -111,7 +112,7 @@ def test_disconnect_mid_shot_keeps_partial_file(tmp_path):
     assert tr.meta["end_reason"].startswith("disconnect")
     # the line dies 0.12 s after FIRE; t = 0 is the first sample after the pre-trigger buffer,
     # within a few samples of FIRE
-    assert 0.10 < tr.t[-1] <= 0.12 + 3 / 1200, "data up to the disconnect are kept"
+    assert 0.10 < tr.t[-1] <= 0.12 + 3 / RATE, "data up to the disconnect are kept"
     assert tr.n > 240
 
 
@@ -190,14 +191,16 @@ def test_timeout_without_rebound_is_complete_and_says_so(tmp_path):
                 settings=AcquisitionSettings(max_duration_s=0.1))
     assert res.end_reason == "timeout: no rebound within 0.1 s after FIRE"
     tr = read_trace(res.path)
-    np.testing.assert_allclose(tr.t[-1], 0.1, atol=1 / 1200 + 1e-12)
+    np.testing.assert_allclose(tr.t[-1], 0.1, atol=1 / RATE + 1e-12)
 
 
 def test_50khz_stream_without_loss(tmp_path):
     """A short 50 kHz stream (the 10 s run is in benchmarks/acquisition.py)."""
     rig = tmp_path / "rig50k.toml"
-    rig.write_text(RIG.read_text().replace("sample_rate_Hz = 1200.0", "sample_rate_Hz = 50000.0"))
-    res = acquire(f"sim://laser?{FAST}&seed=10&id=fast&baud=8000000", rig, tmp_path / "50k.h5",
+    rig.write_text(RIG.read_text().replace(f"sample_rate_Hz = {RATE}", "sample_rate_Hz = 50000.0"))
+    # 50 kHz is no ILD1420 rate: strict=0 lets the twin take it
+    res = acquire(f"sim://laser?{FAST}&seed=10&id=fast&baud=8000000&strict=0", rig,
+                  tmp_path / "50k.h5",
                   figure=False, settings=AcquisitionSettings(pretrigger_s=0.02,
                                                              laser_baudrate=8000000))
     rec = read_record_h5(res.path)

@@ -51,7 +51,7 @@ def test_reference_rig_values():
     assert rig.M == 6.28 and rig.R == 0.025
     assert math.isclose(rig.friction_force, 6.28 * 0.067, rel_tol=1e-12)
     assert rig.sensor.model == "ILD1420-50" and rig.sensor.measuring_range == 0.05
-    assert rig.sensor.sample_rate == 1200.0 and rig.sensor.sign == 1
+    assert rig.sensor.sample_rate == 1000.0 and rig.sensor.sign == 1  # an ILD1420 rate
     assert rig.specimen.thickness == 0.1 and rig.specimen.radius == 0.2
     assert rig.specimen.nu == 0.0 and rig.specimen.base == "bonded"
     raw = reference_rig_path().read_bytes()

@@ -96,7 +96,8 @@ def test_firmware_replies_byte_exact():
             b"Name: ILD1420-50\r\nSerial: SIM00001\r\nOption: 000\r\nArticle: 0000000\r\n"
             b"Cable head: Wire\r\nMeasuring range: 50.00mm\r\nVersion: sim.001\r\n"
             b"Hardware-rev: 00\r\nBoot-version: 000.000\r\n->")
-        assert _ask(p, b"MEASRATE") == b"MEASRATE 1.200\r\n->"
+        rate = reference_rig().sensor.sample_rate
+        assert _ask(p, b"MEASRATE") == f"MEASRATE {rate / 1e3:.3f}\r\n->".encode()
         assert _ask(p, b"MEASRATE 4") == b"->"
         assert _ask(p, b"MEASRATE") == b"MEASRATE 4.000\r\n->"
         assert _ask(p, b"OUTADD_RS422 TIMESTAMP COUNTER") == b"->"
@@ -113,10 +114,13 @@ def test_firmware_replies_byte_exact():
 
 
 def test_strict_rates_refuse_what_an_ild1420_cannot_do():
-    with _port("id=fw2&strict=1") as p:
+    with _port("id=fw2") as p:  # strict by default
         _ask(p, b"OUTPUT NONE")
         assert _ask(p, b"MEASRATE 1.2").startswith(b"E211 Value out of range, allowed 0.25")
         assert _ask(p, b"MEASRATE 2") == b"->"
+    with _port("id=fw3&strict=0") as p:
+        _ask(p, b"OUTPUT NONE")
+        assert _ask(p, b"MEASRATE 1.2") == b"->"
 
 
 def _stream(q: str, n: int, outputs=("COUNTER", "TIMESTAMP"), fire=False):
@@ -246,8 +250,9 @@ def test_decoder_sees_replies_inside_the_simulated_stream():
         dec = StreamDecoder(1)
         r = dec.feed(data)
         assert r.n > 0
-        assert b"MEASRATE 1.200\r\n->" in r.text
-        i = data.index(b"MEASRATE 1.200")
+        reply = f"MEASRATE {reference_rig().sensor.sample_rate / 1e3:.3f}".encode()
+        assert reply + b"\r\n->" in r.text
+        i = data.index(reply)
         assert i > 6 and data[i - 1] >= 0x80, "reply preceded by binary values"
 
 

@@ -32,9 +32,9 @@ optional; SI units):
 ``garbage``        chance per block that 1..8 random bytes follow it
 ``lose``           chance per block that it is lost on the line (counter gap)
 ``disconnect``     the line dies this many seconds after FIRE
-``strict``         1: MEASRATE accepts only the sensor's rates (ILD1420: 0.25 0.5 1 2 4 kHz,
-                   default 0; ILD2300: 1.5 2.5 5 10 20 30 49 kHz and 691.2/921.6 kBd,
-                   default 1)
+``strict``         1 (default): MEASRATE accepts only the sensor's rates (ILD1420: 0.25 0.5
+                   1 2 4 kHz; ILD2300: 1.5 2.5 5 10 20 30 49 kHz, and 691.2/921.6 kBd);
+                   0: any rate in (0, 100] kHz, for experiments
 ``interlock``      ``open`` simulates an open safety guard (ARM refused)
 ``id``             share key (default: the query itself)
 =================  ===========================================================================
@@ -280,7 +280,7 @@ class SimRig:
         else:
             self.sensor = SensorEmulator(
                 self.source, info, **common,
-                known_rates_hz=ILD1420_RATES_HZ if config.get("strict", 0) else None)
+                known_rates_hz=ILD1420_RATES_HZ if config.get("strict", 1) else None)
         self.launcher = LauncherEmulator(
             self._fire, self.source.now,
             interlock_closed=config.get("interlock", "closed") != "open",

@@ -8,7 +8,7 @@ from labqc.cli import app
 
 @pytest.fixture(scope="session")
 def shot(tmp_path_factory):
-    """One simulated shot recorded by ``labqc acquire`` (671 samples, complete): the file
+    """One simulated shot recorded by ``labqc acquire`` (complete): the file
     the malformed-file tests copy and damage."""
     out = tmp_path_factory.mktemp("shot") / "shot.h5"
     res = CliRunner().invoke(app, ["acquire", "--port", "sim://?realtime=0", "--rig",

@@ -51,16 +51,24 @@ def _attr(group, key, value):
     return edit
 
 
+def _n_samples(shot) -> int:
+    """Samples in the undamaged shot."""
+    from labqc.io import read_trace
+
+    return read_trace(shot).n
+
+
 @pytest.mark.parametrize("edit, needle", [
     (_replace_by_group("time"), "/time is a group, not a dataset"),
-    (_compound("time"), "/time has shape (671,) and type [('a', '<f8'), ('b', '<i4')]"),
-    (_compound("position"), "/position has shape (671,) and type"),
+    (_compound("time"), "/time has shape ({n},) and type [('a', '<f8'), ('b', '<i4')]"),
+    (_compound("position"), "/position has shape ({n},) and type"),
     (_replace("time", 1.0), "/time has shape () and type float64"),
     (_replace("time", np.zeros((2, 671))), "/time has shape (2, 671)"),
     (_replace("time", np.array([b"x"] * 671)), "/time has shape (671,) and type |S1"),
     (_attr("calibration", "rig_toml", 12.5), "the rig calibration is not TOML text (a float)"),
 ])
 def test_malformed_trace_file_gives_one_error_line(shot, tmp_path, edit, needle):
+    needle = needle.format(n=_n_samples(shot))  # {n}: the shot's own length
     path = tmp_path / "bad.h5"
     shutil.copy(shot, path)
     with h5py.File(path, "r+") as f:
@@ -85,7 +93,7 @@ def test_malformed_fault_log_or_status_is_read_not_fatal(shot, tmp_path, edit):
     with h5py.File(path, "r+") as f:
         edit(f)
     tr = read_trace(path)
-    assert tr.n == 671
+    assert tr.n == _n_samples(shot)
     assert all(isinstance(e, dict) for e in tr.meta["faults"])
     res = runner.invoke(app, ["analyse", str(path)])
     assert "Traceback" not in res.output and res.exit_code == 0, res.output
