@@ -70,3 +70,18 @@ def test_a_max_bias_is_the_window_choice_estimate():
     fallback = Window(k=11, choice=WindowChoice(window=11, rule="noise-target", table=table,
                                                 beta=float("nan")), rule="noise-target")
     assert _a_max_bias(fallback, spread=1.7) == 1.7
+
+
+def test_contact_tail_at_the_rebound_start_is_not_a_disturbance():
+    """A held-out trace the analysis used to refuse ("trace too short after rebound: 0
+    valid samples"): the pilot separation came a sample early, the contact's tail at the
+    start of the rebound looked like a disturbance and ended the free run at once."""
+    r = simulate(material("SLS", E0=3e5, alpha=0.6, tau=0.02),
+                 Impactor(R=R, M=M, V=0.25, friction=0.42, shape="sphere"), tol=1e-6)
+    ch = ContactHistory.from_result(r)
+    for seed in range(6):  # seed 2 was the refused one
+        tr, truth = synthetic_trace(ch, 0.25, 0.42 / M, fs=1200.0, noise=2e-6, seed=seed)
+        k = analyse_impact(tr, RigParams(M=M, R=R, friction_force=0.42, surface_position=0.03,
+                                         profile="sphere"))
+        assert abs(k.v_final - truth["v_final"]) <= 4 * k.uncertainty["v_final"], seed
+        assert not any("disturbed" in w for w in k.warnings), (seed, k.warnings)

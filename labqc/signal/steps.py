@@ -716,7 +716,16 @@ def rebound(p: Prepared, pl: Pilot, ap: Approach, on: Onset, s: AnalysisSettings
              if below.size else np.array([], int))
     post_a = a_p[post_start:]
     post_base = float(np.nanmedian(post_a[:lim.free_median_samples]))
-    hit = np.flatnonzero(np.abs(post_a - post_base) > ap.tol_free)
+    off = np.abs(post_a - post_base) > ap.tol_free
+    # a pilot separation a sample or two early leaves the contact's tail at the start of
+    # the rebound: the free run starts where the deceleration first settles, and only a
+    # departure after that is a disturbance
+    settled = int(np.argmin(off)) if (~off).any() else 0
+    if settled and post_start + settled < n - s.min_free_samples:
+        post_start += settled
+        post_a = post_a[settled:]
+        off = off[settled:]
+    hit = np.flatnonzero(off)
     if again.size:
         j = post_start + int(min(hit[0] if hit.size else n, again[0]))
         raise LabqcError(
