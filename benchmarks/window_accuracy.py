@@ -45,7 +45,7 @@ VELOCITIES = (0.25, 0.45)
 BLOCK_FOAMS = ("SRKV slow", "LOG")
 BLOCK = dict(thickness=0.1, radius=0.2, base="bonded", nu=0.0)
 #: Fixed windows [ms] (odd sample counts nearest to these durations at each rate).
-FIXED_MS = (4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 17.0, 20.0, 25.0)
+FIXED_MS = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 17.0, 20.0, 25.0)
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
