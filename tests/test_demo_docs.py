@@ -91,9 +91,10 @@ def test_guide_qc(workdir, monkeypatch):
     assert (rep / "SR110D-DEMO-001.pdf").exists() and (rep / "SR110D-DEMO-001.csv").exists()
     second = json.loads((rep / "SR110D-2026-117.json").read_text())
     assert second["operator"] == "A. Tester" and second["verdict"] == "pass"
-    lots = [json.loads(x)["lot"] for x in (rep / "register-SR110D.jsonl").read_text()
-            .splitlines()]
+    lines = [json.loads(x) for x in (rep / "register-SR110D.jsonl").read_text().splitlines()]
+    lots = [e["lot"] for e in lines if e.get("kind") != "baseline"]
     assert lots == ["DEMO-001", "2026-117"], "the register holds both lots, in order"
+    assert [e["lots"] for e in lines if e.get("kind") == "baseline"] == [lots], "qc baseline"
     assert second["control"]["u_max"]["chart"]["labels"] == ["DEMO-001", "2026-117"]
     copy = json.loads((rep / "lot-copy.stdout.json").read_text())
     assert copy["verdict"] == "incomplete" and copy["counts"]["duplicates"] == 9, copy["reasons"]
