@@ -106,6 +106,9 @@ def test_run_qc_freezes_the_baseline_at_twenty_lots_and_keeps_it(tmp_path):
     stored = read_baselines(reg)["BSL"]
     assert stored["lots"] == c["baseline"]["lots"] and len(stored["lots"]) == 20
     assert [e["lot"] for e in read_register(reg)][-1] == "NEW", "baselines are not lots"
+    from labqc.qc.console import qc_text
+
+    assert "control    frozen baseline from lots L01–NEW (20 lots" in qc_text(res)
     summary = res.summary()["control"]["u_max"]
     assert summary["status"] == "frozen" and summary["chart"]["frozen"] is True
     # a later lot keeps the same baseline (not re-frozen from the first 20 of 21)

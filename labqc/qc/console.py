@@ -7,6 +7,7 @@ import time
 from typing import Any
 
 from labqc.qc.result import LotResult, display
+from labqc.qc.spc import RULES
 from labqc.qc.spec import MEASURED_QUANTITIES, MODEL_PARAMETERS
 
 __all__ = ["qc_text", "demo_text", "progress_printer", "PLAIN_INTERVAL_S"]
@@ -33,6 +34,17 @@ def qc_text(r: LotResult) -> str:
             vals.append(f"identification {s.identification_status}")
         lines.append(f"specimen   {s.id:<6} {s.status.upper():<10} "
                      f"({s.n_valid}/{len(s.impacts)} valid) " + ", ".join(vals))
+    if r.control:
+        first = next(iter(r.control.values()))
+        lines.append(f"control    {first.get('message') or first.get('status')}")
+        for q, c in r.control.items():
+            ch = c["chart"]
+            here = [k for k, lab in enumerate(ch.labels) if lab == r.lot_id]
+            flags = sorted({f for k in here for f in ch.flags[k]}) if ch.flags else []
+            if flags:
+                lines.append(f"           {q}: this lot breaks {', '.join(flags)} ("
+                             + "; ".join(RULES.get(f, "range beyond its limit") for f in flags)
+                             + ")")
     if r.notes:
         lines.append(f"notes      {len(r.notes)} (in the report and the JSON results)")
     t = r.provenance.get("timing", {})
