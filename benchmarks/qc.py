@@ -36,7 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.append(str(ROOT / "benchmarks"))  # after the packages: benchmarks/drivers.py
+sys.path.append(str(ROOT / "benchmarks"))  # after the packages (a module there must not shadow one)
 
 from _machine import machine  # noqa: E402
 

@@ -168,7 +168,7 @@ def test_twin_is_faster_than_49_khz():
 def test_command_latency_is_the_twins_not_the_port_timeout():
     """On the real-pace twin at 10 kHz the GETINFO round trip is the twin's reply delay
     (0.5 ms) plus polling: median well under the 20 ms port timeout a fixed-size read waited
-    out (benchmarks/drivers.py measures it: ~0.9 ms)."""
+    out (benchmarks/sensor_drivers.py measures it: ~0.9 ms)."""
     port = serial.serial_for_url(f"sim://laser?{FAST.replace('realtime=0', 'realtime=1')}"
                                  f"&id=lat", timeout=0.02)
     s = ILD2300(port)

@@ -9,7 +9,7 @@
    (``realtime=0``), against the 49.14 kHz the sensor can measure.
 3. Command latency on ``sim://`` for both drivers (``benchmarks/command_latency.py``).
 
-Run: ``python benchmarks/drivers.py [--samples 1000000] [--repeats 5] [--n 50]``.
+Run: ``python benchmarks/sensor_drivers.py [--samples 1000000] [--repeats 5] [--n 50]``.
 """
 
 from __future__ import annotations
