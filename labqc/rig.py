@@ -68,6 +68,7 @@ from labqc._toml import MAX_TOML_BYTES, TomlTable, read_limited
 from labqc.errors import LabqcError
 
 __all__ = [
+    "impactor_warnings",
     "Impactor",
     "Specimen",
     "Sensor",
@@ -606,3 +607,29 @@ def _rig_from_data(data: dict[str, Any], file: str, sha: str, base_dir: Path | N
         raise LabqcError(f"{file}: {exc}") from None
     return Rig(name=name, impactor=impactor, sensor=sensor, specimen=specimen, source=file,
                sha256=sha, text=text)
+
+
+def _rel_differs(a, b, rtol: float = 1e-6) -> bool:
+    try:
+        a, b = float(a), float(b)
+    except (TypeError, ValueError):
+        return False
+    if math.isinf(a) or math.isinf(b):
+        return a != b
+    return abs(a - b) > rtol * max(abs(a), abs(b))
+
+
+def impactor_warnings(meta: dict | None, *, M: float | None, R: float | None,
+                      what: str = "identification") -> list[str]:
+    """Where the assumed sled mass ``M`` [kg] or impactor radius ``R`` [m] differ (by more
+    than 1e-4) from those a simulated trace (``/simulation``) was made with."""
+    sim = (meta or {}).get("simulation")
+    imp = sim.get("impactor") if isinstance(sim, dict) else None
+    if not isinstance(imp, dict):
+        return []
+    out = []
+    for key, unit, name, mine in (("M", "kg", "mass", M), ("R", "m", "radius", R)):
+        if mine is not None and key in imp and _rel_differs(imp[key], mine, 1e-4):
+            out.append(f"the trace was simulated with an impactor {name} {key} = "
+                       f"{float(imp[key]):.6g} {unit}; {what} assumes {float(mine):.6g} {unit}")
+    return out

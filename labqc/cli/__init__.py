@@ -398,7 +398,7 @@ def analyse_cmd(
 
 def _impactor_notes(meta, M, R) -> list[str]:
     """Where the analysis' M and R differ from the impactor a simulated trace was made with."""
-    from labqc.identify.conditions import impactor_warnings
+    from labqc.rig import impactor_warnings
 
     return impactor_warnings(meta, M=M, R=R, what="the analysis")
 

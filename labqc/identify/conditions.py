@@ -14,7 +14,14 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from labqc.errors import LabqcError
-from labqc.rig import Impactor, Specimen, parse_rig, reference_rig
+from labqc.rig import (  # noqa: F401  (impactor_warnings: re-exported)
+    Impactor,
+    Specimen,
+    _rel_differs,
+    impactor_warnings,
+    parse_rig,
+    reference_rig,
+)
 
 __all__ = ["RigSetup", "ImpactData", "FEATURES"]
 
@@ -248,16 +255,6 @@ class ImpactData:
         return out
 
 
-def _rel_differs(a, b, rtol: float = 1e-6) -> bool:
-    try:
-        a, b = float(a), float(b)
-    except (TypeError, ValueError):
-        return False
-    if math.isinf(a) or math.isinf(b):
-        return a != b
-    return abs(a - b) > rtol * max(abs(a), abs(b))
-
-
 def _specimen_of(d: dict) -> Specimen | None:
     try:
         return Specimen(nu=float(d.get("nu", 0.0) or 0.0),
@@ -311,20 +308,4 @@ def condition_warnings(setup: RigSetup, meta: dict | None, what: str = "identifi
                     or _rel_differs(spec.radius, mine.radius)):
                 out.append(f"the rig file stored in the trace describes a {spec.describe()}; "
                            f"{what} assumes a {mine.describe()}")
-    return out
-
-
-def impactor_warnings(meta: dict | None, *, M: float | None, R: float | None,
-                      what: str = "identification") -> list[str]:
-    """Where the assumed sled mass ``M`` [kg] or impactor radius ``R`` [m] differ (by more
-    than 1e-4) from those a simulated trace (``/simulation``) was made with."""
-    sim = (meta or {}).get("simulation")
-    imp = sim.get("impactor") if isinstance(sim, dict) else None
-    if not isinstance(imp, dict):
-        return []
-    out = []
-    for key, unit, name, mine in (("M", "kg", "mass", M), ("R", "m", "radius", R)):
-        if mine is not None and key in imp and _rel_differs(imp[key], mine, 1e-4):
-            out.append(f"the trace was simulated with an impactor {name} {key} = "
-                       f"{float(imp[key]):.6g} {unit}; {what} assumes {float(mine):.6g} {unit}")
     return out

@@ -249,8 +249,6 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
     -------
     DepartureFit
     """
-    from scipy.optimize import minimize
-
     t = np.asarray(t, float)
     x = np.asarray(x, float)
     if n_terms not in (1, 2, 3):
@@ -285,12 +283,10 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
             c = cost((t_dep, p))
             if c < best[0]:
                 best = (c, t_dep, p)
-    res = minimize(cost, x0=[best[1], best[2]], method="Nelder-Mead",
-                   options={"xatol": 1e-3, "fatol": 1e-7 * max(best[0], 1e-300),
-                            "maxiter": 400,
-                            "initial_simplex": [[best[1], best[2]], [best[1] + 0.5, best[2]],
-                                                [best[1], best[2] + 0.5]]})
-    t_dep_s, p = (res.x if res.fun <= best[0] else np.array(best[1:]))
+    x_nm, f_nm = nelder_mead(cost, [[best[1], best[2]], [best[1] + 0.5, best[2]],
+                                    [best[1], best[2] + 0.5]],
+                             xatol=1e-3, fatol=1e-7 * max(best[0], 1e-300), maxiter=400)
+    t_dep_s, p = (x_nm if f_nm <= best[0] else np.array(best[1:]))
     coef, r = _departure_solve(tt, x, t_dep_s, p, direction, acceleration, dt, n_terms)
     n_par = n_lin + 2 + n_terms
     sigma = float(np.sqrt(r @ r / max(t.size - n_par, 1)))
@@ -305,6 +301,51 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
     return DepartureFit(t_dep=float(t_ref + t_dep_s * dt), t_dep_std=float(t_std * dt),
                         p=float(p), c=float(coef[n_lin] / dt ** p), free=free, sigma=sigma,
                         n=int(t.size))
+
+
+def nelder_mead(f, simplex, xatol: float, fatol: float, maxiter: int):
+    """Minimise ``f`` from the initial ``simplex`` (n+1 points of n dimensions) by the
+    Nelder–Mead method with the standard coefficients (reflection 1, expansion 2,
+    contraction 1/2, shrink 1/2) and scipy's stopping rule: every vertex within ``xatol``
+    of the best in every coordinate and within ``fatol`` in value, or ``maxiter``
+    iterations. ``scipy.optimize.minimize(method="Nelder-Mead")`` does the same (tested
+    against it); this copy keeps ~0.25 s of scipy.optimize import out of every analysis.
+    Returns ``(x_best, f_best)``; infinite values are allowed (outside bounds)."""
+    sim = np.array(simplex, dtype=float)
+    fs = np.array([f(v) for v in sim])
+    for _ in range(maxiter):
+        order = np.argsort(fs, kind="stable")
+        sim, fs = sim[order], fs[order]
+        if (np.max(np.abs(sim[1:] - sim[0])) <= xatol
+                and np.max(np.abs(fs[0] - fs[1:])) <= fatol):
+            break
+        centre = sim[:-1].mean(axis=0)
+        xr = centre + (centre - sim[-1])
+        fr = f(xr)
+        if fr < fs[0]:
+            xe = centre + 2.0 * (centre - sim[-1])
+            fe = f(xe)
+            sim[-1], fs[-1] = (xe, fe) if fe < fr else (xr, fr)
+            continue
+        if fr < fs[-2]:
+            sim[-1], fs[-1] = xr, fr
+            continue
+        if fr < fs[-1]:  # outside contraction
+            xc = centre + 0.5 * (xr - centre)
+            fc = f(xc)
+            if fc <= fr:
+                sim[-1], fs[-1] = xc, fc
+                continue
+        else:  # inside contraction
+            xc = centre + 0.5 * (sim[-1] - centre)
+            fc = f(xc)
+            if fc < fs[-1]:
+                sim[-1], fs[-1] = xc, fc
+                continue
+        sim[1:] = sim[0] + 0.5 * (sim[1:] - sim[0])  # shrink toward the best
+        fs[1:] = [f(v) for v in sim[1:]]
+    k = int(np.argmin(fs))
+    return sim[k], float(fs[k])
 
 
 def _departure_std(tt, x, t_dep, p, direction, accel, dt, sigma, n_terms):

@@ -304,26 +304,39 @@ def smooth(t, x, window: int, order: int = 3, *, valid=None, max_gap: int = 3,
 
 
 def _smooth_savgol(t, x, window, order) -> Smoothed:
-    """Uniform sampling: Savitzky–Golay coefficients applied by one fused FIR pass
-    (numba) in the interior; the ``n`` edge samples on each side get the shifted-window
-    fit, i.e. ``savgol_filter(mode='interp')``."""
-    from labqc.signal._kernels import _fir3, _local_poly
-
+    """Uniform sampling: Savitzky–Golay coefficients applied as three correlations in the
+    interior; the ``n`` edge samples on each side get the shifted-window fit, i.e.
+    ``savgol_filter(mode='interp')``: one least-squares polynomial over the first (last)
+    ``window`` samples, evaluated at each edge sample. numpy only, so a rig-sized trace
+    loads no compiled kernel (the numba cache costs ~0.4 s per process)."""
     n_tot = t.size
     delta = (t[-1] - t[0]) / (n_tot - 1)
-    c = [savgol_coefficients(window, order, d, delta) for d in range(3)]
-    x0 = np.empty(n_tot)
-    x1 = np.empty(n_tot)
-    x2 = np.empty(n_tot)
-    _fir3(x, c[0], c[1], c[2], x0, x1, x2)
     h = (window - 1) // 2
-    edge = np.concatenate([np.arange(min(h, n_tot)), np.arange(max(n_tot - h, h), n_tot)])
-    e0, e1, e2 = np.empty(edge.size), np.empty(edge.size), np.empty(edge.size)
-    _local_poly(t, x, np.ascontiguousarray(t[edge]), edge.astype(np.int64), h, order,
-                e0, e1, e2)
-    x0[edge], x1[edge], x2[edge] = e0, e1, e2
-    return Smoothed(t=t, x=x0, dx=x1, d2x=x2, filled=np.zeros(n_tot, bool), window=window,
-                    order=order, method="savgol")
+    out = [np.empty(n_tot) for _ in range(3)]
+    for d in range(3):
+        c = savgol_coefficients(window, order, d, delta)
+        out[d][h:n_tot - h] = np.correlate(x, c, mode="valid")
+    for sl, edge in ((slice(0, window), np.arange(h)),
+                     (slice(n_tot - window, n_tot), np.arange(n_tot - h, n_tot))):
+        _edge_fit(t[sl], x[sl], t[edge], order, out, edge)
+    return Smoothed(t=t, x=out[0], dx=out[1], d2x=out[2], filled=np.zeros(n_tot, bool),
+                    window=window, order=order, method="savgol")
+
+
+def _edge_fit(tw, xw, tq, order, out, idx) -> None:
+    """Least-squares polynomial of ``order`` through ``(tw, xw)`` (scaled, centred
+    coordinates), its value and first two time derivatives at ``tq`` written to
+    ``out[0..2][idx]``."""
+    if idx.size == 0:
+        return
+    mid, half = 0.5 * (tw[0] + tw[-1]), 0.5 * (tw[-1] - tw[0]) or 1.0
+    s = (tw - mid) / half
+    coef = np.linalg.lstsq(s[:, None] ** np.arange(order + 1), xw, rcond=None)[0]
+    poly = np.polynomial.Polynomial(coef)
+    sq = (tq - mid) / half
+    out[0][idx] = poly(sq)
+    out[1][idx] = poly.deriv(1)(sq) / half if order >= 1 else 0.0
+    out[2][idx] = poly.deriv(2)(sq) / half ** 2 if order >= 2 else 0.0
 
 
 def _smooth_kernel(t, x, ok, window, order, gaps) -> Smoothed:

@@ -260,12 +260,10 @@ def prepare(trace, s: AnalysisSettings, rig: RigParams,
     n_spk = 0
     idx = np.flatnonzero(ok)
     if idx.size >= lim.spike_filter:
-        from scipy.ndimage import median_filter
-
         # sensor error values and spikes: far from the running median of the valid samples
         # (runs of up to 7 bad samples; longer runs are caught as jumps below)
         xv = x[idx]
-        med = median_filter(xv, size=lim.spike_filter, mode="nearest")
+        med = running_median(xv, lim.spike_filter)
         spk = np.abs(xv - med) > s.spike_threshold
         n_spk = int(spk.sum())
         ok[idx[spk]] = False
@@ -375,6 +373,19 @@ def prepare(trace, s: AnalysisSettings, rig: RigParams,
                     warnings=tuple(warnings))
 
 
+def running_median(v: np.ndarray, size: int) -> np.ndarray:
+    """Centred running median over ``size`` (odd) samples, the ends padded with the edge
+    values: ``scipy.ndimage.median_filter(v, size, mode="nearest")`` (tested equal), in
+    numpy (importing scipy.ndimage costs ~0.3 s per process, more than the analysis)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    if size % 2 != 1 or size < 1:
+        raise LabqcError(f"running median needs an odd size, got {size}")
+    h = size // 2
+    padded = np.concatenate([np.full(h, v[0]), v, np.full(h, v[-1])]) if v.size else v
+    return np.median(sliding_window_view(padded, size), axis=1) if v.size else v.copy()
+
+
 def _small_spikes(tv: np.ndarray, xv: np.ndarray, lim: AnalysisLimits = LIMITS) -> np.ndarray:
     """Indices of short outlier bursts (1 to 3 samples) among the valid samples ``(tv, xv)``.
 
@@ -395,12 +406,11 @@ def _small_spikes(tv: np.ndarray, xv: np.ndarray, lim: AnalysisLimits = LIMITS) 
     if n < lim.spike_min_samples:
         return out
     from numpy.lib.stride_tricks import sliding_window_view
-    from scipy.ndimage import median_filter
 
     h = np.diff(tv)
     slope = np.diff(xv) / h
     d2 = 2.0 * np.diff(slope) / (tv[2:] - tv[:-2]) * float(np.median(h)) ** 2
-    med = median_filter(d2, size=lim.spike_median, mode="nearest")
+    med = running_median(d2, lim.spike_median)
     r = d2 - med
     sig = _MAD_NORMAL * float(np.median(np.abs(r - np.median(r))))
     thr = max(lim.spike_sigma * sig, lim.spike_peak_fraction * float(np.max(np.abs(med))))
