@@ -100,27 +100,3 @@ def _local_poly(t, x, tq, centre, n, order, out0, out1, out2):
             out0[j] = np.nan
             out1[j] = np.nan
             out2[j] = np.nan
-
-
-@njit(cache=True)
-def _fir3(x, c0, c1, c2, out0, out1, out2):
-    """Three centred FIR filters in one pass: ``out_d[i] = Σ_j c_d[j]·x[i-n+j]``.
-
-    Writes only the interior samples ``n .. x.size-n-1`` (``n = (c0.size-1)//2``); the
-    caller fills the edges.
-    """
-    k = c0.size
-    n = (k - 1) // 2
-    for i in range(n, x.size - n):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        b = i - n
-        for j in range(k):
-            xv = x[b + j]
-            s0 += c0[j] * xv
-            s1 += c1[j] * xv
-            s2 += c2[j] * xv
-        out0[i] = s0
-        out1[i] = s1
-        out2[i] = s2
