@@ -101,7 +101,7 @@ def aux_prior(mat, rng):
 def round_trip(job: dict) -> dict:
     """One held-out round trip (runs in a worker process)."""
     warnings.simplefilter("ignore")
-    from labqc.identify import ImpactData, RigSetup, identify_library, refine
+    from labqc.identify import ImpactData, RigSetup, identify, identify_library
     from labqc.rig import reference_rig
     from labqc.signal import RigParams, analyse_impact
     from labqc.signal.synthetic import ContactHistory, synthetic_trace
@@ -135,8 +135,14 @@ def round_trip(job: dict) -> dict:
         lid = identify_library([imp], job["model"], setup, priors=pri)
         out["library"] = _params(lid, mat)
         if job["refine"]:
-            rid = refine([imp], job["model"], lid, setup, priors=pri)
+            # as a user gets it: the workflow rejects a refinement that misses the trace
+            rid = identify([imp], job["model"], setup, priors=pri, refine_traces=True,
+                           verification=False)
             out["refined"] = _params(rid, mat)
+            rej = rid.provenance.get("refinement_rejected")
+            out["refined_chi2_red"] = float(rej["chi2_red"] if rej
+                                            else rid.refinement["chi2_red"])
+            out["refinement_rejected"] = bool(rej)
     except Exception as exc:  # noqa: BLE001 - counted and shown, never hidden
         out["error"] = f"{type(exc).__name__}: {exc}"
     out["seconds"] = time.perf_counter() - t0
@@ -256,6 +262,7 @@ def main() -> None:
                 print(f"{k + 1}/{len(todo)} round trips ({time.perf_counter() - t0:.0f} s)",
                       file=sys.stderr, flush=True)
     errors = [r for r in rows if "error" in r]
+    rejected = sum(bool(r.get("refinement_rejected")) for r in rows)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out.with_suffix(".jsonl"), "w") as f:
@@ -268,6 +275,9 @@ def main() -> None:
              f"({'held out' if args.seed_offset else 'the set the analysis limits were tuned on'}"
              f"); {time.perf_counter() - t0:.0f} s "
              f"on {args.workers} worker(s).", ""]
+    if args.refine:
+        lines += [f"Refinements rejected by the workflow (chi2/dof above its limit; the library "
+                  f"result reported): {rejected}.", ""]
     lines += summarise(rows) + ["", "Features by configuration (inside 95 %, largest |z|):",
                                 ""] + breakdown(rows)
     if errors:

@@ -137,7 +137,8 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
         if missing:
             raise LabqcError(f"refinement needs the traces; impact(s) {', '.join(missing)} "
                              "carry features only")
-        result = refine(imps, model, lid, setup, priors=priors, settings=refine_settings)
+        result = _accept_refinement(lid, refine(imps, model, lid, setup, priors=priors,
+                                                settings=refine_settings))
     if verification:
         result = result.with_verification(verify(result.material, imps, setup,
                                                  thresholds=thresholds, tol=verify_tol))
@@ -163,6 +164,29 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
                 notes.append(w)
     return replace(result, provenance=prov, warnings=tuple(notes) + tuple(result.warnings))
 
+
+
+#: A refinement whose simulated trajectory misses the trace by more than this (chi²/dof)
+#: is not reported: held-out round trips (benchmarks/uncertainty_coverage.py --refine) gave
+#: chi²/dof <= 1.34 for every refinement within 4 sigma of the truth, and 2.3-1600 for the five
+#: that were 4-240 sigma off (100 mm block, 5 kHz, no surface reference: a wrong minimum of
+#: the onset, surface and material together).
+REFINE_CHI2_LIMIT = 1.8
+
+
+def _accept_refinement(lib: Identification, ref: Identification) -> Identification:
+    """The refinement, unless it does not fit the trace: then the library identification,
+    with a warning that says why (a check that can fail: its uncertainty would be wrong)."""
+    s2 = float((ref.refinement or {}).get("chi2_red", 1.0))
+    if s2 <= REFINE_CHI2_LIMIT:
+        return ref
+    msg = (f"full-trace refinement rejected: its simulation misses the trace (chi2/dof = "
+           f"{s2:.3g} > {REFINE_CHI2_LIMIT:g}; a wrong minimum of onset, surface and material, "
+           f"or a forward-model error); the library identification is reported")
+    prov = {**lib.provenance, "refinement_rejected": {
+        "chi2_red": s2, "limit": REFINE_CHI2_LIMIT, "parameters": dict(ref.parameters),
+        "status": (ref.refinement or {}).get("status")}}
+    return replace(lib, warnings=tuple(lib.warnings) + (msg,), provenance=prov)
 
 
 def priors_from_spec(model: str, aux: dict[str, float] | None) -> list[Prior]:
