@@ -50,9 +50,15 @@ def test_python_dash_m_labqc_runs_a_command():
 
 
 def test_show_completion_prints_a_bash_script():
-    res = runner.invoke(app, ["--show-completion", "bash"])
-    assert res.exit_code == 0, res.output
-    assert "_LABQC_COMPLETE=complete_bash" in res.output and "complete " in res.output
+    # typer detects the user's shell from the parent process (shellingham), which under
+    # pytest or CI is no shell at all; its own tests name the shell this way instead
+    import os
+
+    env = {**os.environ, "_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION": "1"}
+    out = subprocess.run([sys.executable, "-m", "labqc.cli", "--show-completion", "bash"],
+                         capture_output=True, text=True, env=env, timeout=60)
+    assert out.returncode == 0, out.stderr + out.stdout
+    assert "=complete_bash" in out.stdout and "complete -o default" in out.stdout, out.stdout
     res = runner.invoke(app, ["--help"])
     assert "--install-completion" in res.output and "--show-completion" in res.output
 
