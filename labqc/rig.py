@@ -32,7 +32,7 @@ Rig file layout (TOML; every key carries its unit in its name; values SI after l
     sign = 1                     # +1: reading increases toward the specimen, -1: decreases
     offset_m = 0.0               # optional, default 0; [-10, 10] m
     scale = 1.0                  # optional, default 1; [0.5, 2]
-    sample_rate_Hz = 1200.0      # optional, default 1200; (0, 1e6] Hz
+    sample_rate_Hz = 1000.0      # optional, default 1000 (an ILD1420 rate); (0, 1e6] Hz
     surface_position_m = 0.0312  # optional; calibrated position of first touch, [-10, 10] m
 
     [specimen]                   # optional; defaults below
@@ -312,7 +312,7 @@ class Sensor:
     sign: int = 1
     offset: float = 0.0
     scale: float = 1.0
-    sample_rate: float = 1200.0
+    sample_rate: float = 1000.0
     surface_position: float | None = None
 
     def to_position(self, reading_m):
@@ -455,7 +455,7 @@ def _sensor_from_table(table: dict[str, Any], file: str) -> Sensor:
         sign=int(sign),
         offset=r.number("offset_m", -10.0, 10.0, default=0.0),
         scale=r.number("scale", 0.5, 2.0, default=1.0),
-        sample_rate=r.number("sample_rate_Hz", 0.0, 1e6, lo_open=True, default=1200.0),
+        sample_rate=r.number("sample_rate_Hz", 0.0, 1e6, lo_open=True, default=1000.0),
         surface_position=r.number("surface_position_m", -10.0, 10.0, required=False),
     )
 

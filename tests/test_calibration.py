@@ -85,7 +85,7 @@ def test_defaults_and_missing_specimen(tmp_path):
         "scale = 1.01\n", "").replace("sample_rate_Hz = 2000\n", "")
     rig = load_rig(_write(tmp_path, text))
     assert rig.sensor.offset == 0.0 and rig.sensor.scale == 1.0
-    assert rig.sensor.sample_rate == 1200.0
+    assert rig.sensor.sample_rate == 1000.0  # the default: an ILD1420 rate
     assert rig.specimen.thickness == math.inf and rig.specimen.base == "bonded"
 
 

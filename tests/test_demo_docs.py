@@ -119,7 +119,14 @@ def test_guide_replay(workdir, monkeypatch):
     assert outs[-2].split()[0] == digest and outs[-1].strip() == digest
 
 
+#: Guides with a test of their own module (not this one's parametrised run).
+GUIDES_ELSEWHERE = {"guide-rig.md": "tests/test_rig_docs.py"}
+
+
 def test_every_guide_is_covered():
     docs = sorted(p.name for p in (ROOT / "docs").glob("guide-*.md"))
-    assert docs == sorted(GUIDES), f"guides without a test: {set(docs) - set(GUIDES)}"
+    covered = sorted((*GUIDES, *GUIDES_ELSEWHERE))
+    assert docs == covered, f"guides without a test: {set(docs) - set(covered)}"
+    for test in GUIDES_ELSEWHERE.values():
+        assert (ROOT / test).exists(), test
     assert (ROOT / "docs" / "report.md").exists()
