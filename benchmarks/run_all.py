@@ -56,6 +56,18 @@ BENCHMARKS: dict[str, tuple[list[str], list[str], str, str]] = {
                  "9 min"),
     "stress": ([], [], "results/stress.md", "30 s"),
     "profile_pipeline": ([], ["--quick"], "results/profile.md", "3 min"),
+    # added 2026-12-17: times measured by the scripts that day, "~" an estimate
+    "command_latency": ([], ["--n", "10"], "logs/command_latency.log", "~20 s"),
+    "sensor_drivers": ([], ["--samples", "100000", "--repeats", "2", "--n", "10"],
+                       "logs/sensor_drivers.log", "~1 min"),
+    "trace_file": ([], [], "logs/trace_file.log", "~10 s"),
+    "rig": ([], ["--quick"], "logs/rig.log", "2.5 min"),
+    "window_accuracy": ([], ["--quick", "--rates", "1200,5000"], "results/window_accuracy.md",
+                        "18 min"),
+    "uncertainty_coverage": (["--refine", "--seed-offset", "2", "--workers", "2"],
+                             ["--quick", "--features-only"],
+                             "results/uncertainty_coverage.md", "2 min"),
+    "report": ([], ["--repeats", "1"], "results/report.md", "~10 min"),
 }
 
 
