@@ -50,8 +50,14 @@ def qc_text(r: LotResult) -> str:
     t = r.provenance.get("timing", {})
     cl = r.provenance.get("cluster") or {}
     where = f"dask at {cl['scheduler']}" if cl.get("scheduler") else r.provenance.get("backend")
-    lines.append(f"time       {t.get('total_s', float('nan')):.1f} s "
-                 f"({where}, {r.provenance.get('workers')} worker(s))")
+    total = t.get("total_s", float("nan"))
+    report = t.get("report_s")
+    if report is not None:  # the evaluation and the PDF, as the user waited for them
+        lines.append(f"time       {total + report:.1f} s ({total:.1f} s evaluation on {where}, "
+                     f"{r.provenance.get('workers')} worker(s); {report:.1f} s report)")
+    else:
+        lines.append(f"time       {total:.1f} s "
+                     f"({where}, {r.provenance.get('workers')} worker(s))")
     for key in ("pdf", "json", "csv", "register"):
         if key in r.outputs:
             lines.append(f"{key:<10} {r.outputs[key]}")
