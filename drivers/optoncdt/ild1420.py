@@ -167,6 +167,9 @@ class ILD1420:
     counter_modulus = codec.COUNTER_MODULUS
     error_codes = ERROR_CODES
     allowed_rates_hz = RATES_HZ
+    #: additional outputs after the distance: name -> values per block (a subclass for
+    #: another model states its own table; set_layout reads it from here)
+    additional_outputs = ADDITIONAL_OUTPUTS
     scaling = codec.SCALING
 
     measrate = Setting(
@@ -437,7 +440,7 @@ class ILD1420:
     def set_layout(self, names: Sequence[str]) -> None:
         """Tell the decoder which additional outputs follow the distance in each block."""
         self.layout = [n.upper() for n in names]
-        width = 1 + sum(ADDITIONAL_OUTPUTS[n] for n in self.layout)
+        width = 1 + sum(self.additional_outputs[n] for n in self.layout)
         if width != self._decoder.width:
             self._decoder = StreamDecoder(width)
             self._pending.clear()  # values decoded with the old layout are meaningless

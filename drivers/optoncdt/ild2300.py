@@ -237,14 +237,6 @@ class ILD2300(ILD1420):
         self.set_layout(names)
         return names
 
-    def set_layout(self, names: Sequence[str]) -> None:
-        """Tell the decoder which additional outputs follow the distance in each block."""
-        self.layout = [n.upper() for n in names]
-        width = 1 + sum(ADDITIONAL_OUTPUTS[n] for n in self.layout)
-        if width != self._decoder.width:
-            self._decoder = codec.StreamDecoder(width)
-            self._pending.clear()
-
     def set_baudrate(self, baud: int) -> None:
         """``BAUDRATE``: one of :data:`BAUD_RATES` on the sensor, then on the port."""
         _baud_check(baud)
