@@ -997,10 +997,10 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
 
     sig_a = ap.sigma_x * noise_gain(w.k, s.order, 2) / dt ** 2
     sig_u0 = ap.sigma_x * noise_gain(w.k, s.order, 0)
-    t0_std = on.t0_std
+    t0_std, x_s_std = on.t0_std, 0.0
     if on.method == "departure fit":  # the departure law's model error at the contact's scale
         t0_std = math.hypot(t0_std, lim.onset_model_error_rel * (rb.t_sep - on.t0))
-    x_s_std = abs(on.V) * t0_std if on.method == "departure fit" else 0.0
+        x_s_std = abs(on.V) * t0_std
     unc = {
         "V": on.V_std,
         "friction_decel": ap.friction_std,
