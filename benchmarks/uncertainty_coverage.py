@@ -101,7 +101,8 @@ def aux_prior(mat, rng):
 def round_trip(job: dict) -> dict:
     """One held-out round trip (runs in a worker process)."""
     warnings.simplefilter("ignore")
-    from labqc.identify import ImpactData, RigSetup, identify, identify_library
+    from labqc.identify import ImpactData, RigSetup, identify_library, refine
+    from labqc.identify.workflow import accept_refinement
     from labqc.rig import reference_rig
     from labqc.signal import RigParams, analyse_impact
     from labqc.signal.synthetic import ContactHistory, synthetic_trace
@@ -135,9 +136,9 @@ def round_trip(job: dict) -> dict:
         lid = identify_library([imp], job["model"], setup, priors=pri)
         out["library"] = _params(lid, mat)
         if job["refine"]:
-            # as a user gets it: the workflow rejects a refinement that misses the trace
-            rid = identify([imp], job["model"], setup, priors=pri, refine_traces=True,
-                           verification=False)
+            # as a user gets it: the workflow's check rejects a refinement that misses the
+            # trace (labqc.identify.identify applies the same function to the same lid)
+            rid = accept_refinement(lid, refine([imp], job["model"], lid, setup, priors=pri))
             out["refined"] = _params(rid, mat)
             rej = rid.provenance.get("refinement_rejected")
             out["refined_chi2_red"] = float(rej["chi2_red"] if rej

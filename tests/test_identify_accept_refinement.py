@@ -12,7 +12,7 @@ from dataclasses import replace
 import pytest
 
 from labqc.identify import ImpactData, RigSetup, identify_library
-from labqc.identify.workflow import REFINE_CHI2_LIMIT, _accept_refinement
+from labqc.identify.workflow import REFINE_CHI2_LIMIT, accept_refinement
 from labqc.materials import SRKV
 from labqc.solvers import simulate
 
@@ -33,11 +33,11 @@ def _refined(lib, s2):
 
 def test_a_refinement_that_fits_is_reported(lib_id):
     ref = _refined(lib_id, 1.1)
-    assert _accept_refinement(lib_id, ref) is ref
+    assert accept_refinement(lib_id, ref) is ref
 
 
 def test_a_refinement_that_misses_the_trace_falls_back_to_the_library(lib_id):
-    out = _accept_refinement(lib_id, _refined(lib_id, REFINE_CHI2_LIMIT * 1.3))
+    out = accept_refinement(lib_id, _refined(lib_id, REFINE_CHI2_LIMIT * 1.3))
     assert out.method == lib_id.method and out.parameters == lib_id.parameters
     assert any("refinement rejected" in w for w in out.warnings), out.warnings
     rej = out.provenance["refinement_rejected"]

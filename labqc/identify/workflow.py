@@ -137,7 +137,7 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
         if missing:
             raise LabqcError(f"refinement needs the traces; impact(s) {', '.join(missing)} "
                              "carry features only")
-        result = _accept_refinement(lid, refine(imps, model, lid, setup, priors=priors,
+        result = accept_refinement(lid, refine(imps, model, lid, setup, priors=priors,
                                                 settings=refine_settings))
     if verification:
         result = result.with_verification(verify(result.material, imps, setup,
@@ -174,7 +174,7 @@ def identify(impacts, model: str, setup: RigSetup | None = None, *, priors=(),
 REFINE_CHI2_LIMIT = 1.8
 
 
-def _accept_refinement(lib: Identification, ref: Identification) -> Identification:
+def accept_refinement(lib: Identification, ref: Identification) -> Identification:
     """The refinement, unless it does not fit the trace: then the library identification,
     with a warning that says why (a check that can fail: its uncertainty would be wrong)."""
     s2 = float((ref.refinement or {}).get("chi2_red", 1.0))
