@@ -63,3 +63,26 @@ def test_demo_arguments():
 
     with pytest.raises(LabqcError, match="1, 2 or 3"):
         run_demo("x", specimens=4)
+
+
+def test_demo_quiet_silences_the_stage_lines(monkeypatch):
+    """``labqc demo -q``: the result on stdout, no stage lines on stderr (without -q they are
+    there)."""
+    from typer.testing import CliRunner
+
+    import labqc.qc.console
+    import labqc.qc.demo
+    from labqc.cli import app
+
+    def fake_demo(out, defect=False, workers=None, progress=None):
+        progress("shot S1_1: V = 0.28 m/s on specimen S1 (sim://laser)")
+        return object()
+
+    monkeypatch.setattr(labqc.qc.demo, "run_demo", fake_demo)
+    monkeypatch.setattr(labqc.qc.console, "demo_text", lambda res: "verdict    PASS")
+    runner = CliRunner()
+    loud = runner.invoke(app, ["demo", "--out", "unused"])
+    quiet = runner.invoke(app, ["demo", "--out", "unused", "-q"])
+    assert loud.exit_code == 0 and quiet.exit_code == 0, (loud.output, quiet.output)
+    assert "shot S1_1" in loud.stderr and loud.stdout.strip() == "verdict    PASS"
+    assert quiet.stderr == "" and quiet.stdout.strip() == "verdict    PASS"

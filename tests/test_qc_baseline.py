@@ -137,6 +137,11 @@ def test_baseline_command(tmp_path):
     r = runner.invoke(app, ["qc", "baseline", str(reg), "--first", "3", "--product", "BSL",
                             "--json"])
     assert r.exit_code == 0 and json.loads(r.output)["lots"] == ["L01", "L02", "L03"]
+    # the central -v/-q options reach this sub-command too (it is its own Typer app)
+    for flag in ("-q", "-vv"):
+        r = runner.invoke(app, ["qc", "baseline", str(reg), "--first", "3", "--product", "BSL",
+                                flag])
+        assert r.exit_code == 0 and "frozen baseline from lots L01–L03" in r.stdout, r.output
     assert read_baselines(reg)["BSL"]["lots"] == ["L01", "L02", "L03"], "replaced"
     for args, msg in ((["--product", "BSL", "--lots", "L02..L99"], "lot 'L99' is not in"),
                       (["--product", "BSL", "--lots", "L04..L02"], "comes before"),

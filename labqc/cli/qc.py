@@ -10,7 +10,7 @@ import typer.core
 import typer.main
 
 from labqc._json import to_jsonable
-from labqc.cli.common import check_out_file, clean_errors
+from labqc.cli.common import check_out_file, clean_errors, is_quiet, with_log_options
 
 
 @clean_errors
@@ -99,8 +99,10 @@ def demo_cmd(
     from labqc.qc.console import demo_text
     from labqc.qc.demo import run_demo
 
-    def say(line: str) -> None:
-        if not as_json:
+    quiet = is_quiet()
+
+    def say(line: str) -> None:  # stage lines: stderr, silenced by -q and by --json
+        if not (as_json or quiet):
             typer.echo(line, err=True)
 
     res = run_demo(out, defect=defect, workers=workers, progress=say)
@@ -161,7 +163,8 @@ class _QcCommand(typer.core.TyperCommand):
 
 _baseline_app = typer.Typer(add_completion=False, pretty_exceptions_enable=False,
                             rich_markup_mode=None)
-_baseline_app.command("baseline")(baseline_cmd)
+# its own app (dispatched by _QcCommand), so add_log_options on the main app does not reach it
+_baseline_app.command("baseline")(with_log_options(baseline_cmd))
 
 
 def register(app: typer.Typer) -> None:
