@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-__all__ = ["to_jsonable"]
+__all__ = ["to_jsonable", "finite_or_none"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -29,3 +29,15 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
     return obj
+
+
+def finite_or_none(v: Any) -> float | None:
+    """``float(v)`` when it is a finite number, else None (missing, text, NaN, ±inf): the
+    numbers of the QC results, the register and the rig's shot lines."""
+    if v is None:
+        return None
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None

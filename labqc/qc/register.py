@@ -61,6 +61,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from labqc._json import finite_or_none as _num
 from labqc.errors import LabqcError
 from labqc.qc.files import atomic_write_text
 from labqc.qc.result import LotResult
@@ -84,14 +85,6 @@ MIN_BASELINE_LOTS = 20
 def default_register_path(out_dir: str | Path, product_code: str) -> Path:
     """``OUT_DIR/register-<product code>.jsonl``."""
     return Path(out_dir) / f"register-{product_code}.jsonl"
-
-
-def _num(v) -> float | None:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
 
 
 def register_entry(result: LotResult, report: str | None = None) -> dict[str, Any]:

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from labqc._json import finite_or_none as _num
 from labqc.qc.spc import Stats
 from labqc.qc.spec import MEASURED_QUANTITIES, Band, ProductSpec
 
@@ -48,16 +49,6 @@ def display(value: float | None, unit: str, digits: int = 4) -> str:
     u, f = _DISPLAY.get(unit, (unit, 1.0))
     u = "" if u in ("1", "") else f" {u}"
     return f"{value * f:.{digits}g}{u}"
-
-
-def _num(v) -> float | None:
-    if v is None:
-        return None
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,7 +25,7 @@ from labqc._json import to_jsonable
 from labqc.materials.registry import model_info
 from labqc.qc import evaluate as qc_evaluate
 from labqc.qc.evaluate import evaluate_lot
-from labqc.qc.result import _num
+from labqc._json import finite_or_none as _num
 from labqc.qc.spec import MEASURED_QUANTITIES
 
 __all__ = ["specimen_verdict", "lot_verdict", "shot_verdict", "MANIFEST_NAME"]
