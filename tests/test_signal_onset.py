@@ -60,3 +60,46 @@ def test_departure_exponent_bounds_are_respected_and_checked():
     assert bounded.sigma >= free.sigma  # a narrower admissible range cannot fit better
     with pytest.raises(Exception, match="p_bounds"):
         fit_departure(t, x, 0.1, 1, p_bounds=(4.0, 3.0))
+
+
+@pytest.fixture(scope="module")
+def slow_sls():
+    """A held-out SLS foam of the coverage benchmark (seed set 2): soft and slow, loading
+    60 ms, u_max/R = 0.43."""
+    r = simulate(material("SLS", E0=221518.3, alpha=0.25052, tau=0.72042),
+                 Impactor(R=R, M=M, V=0.264098, friction=FRICTION, shape="sphere"), tol=1e-6)
+    return ContactHistory.from_result(r)
+
+
+def test_late_first_departure_at_5khz_is_searched_back(slow_sls):
+    """At 5 kHz the trace leaves the free run by 4 sigma some 30-50 samples after the onset
+    (the deviation grows as s^3.5); a grid search of +-8 samples around that first
+    departure left the fit at the lower exponent bound 12-22 samples late (u_max -11 %,
+    2.5-3 stated sigmas). The search width follows the lag a s^p departure can have."""
+    import labqc.signal.steps as steps
+
+    dt = 1 / 5000.0
+    seen = []
+    orig = steps.fit_departure
+
+    def spy(t, x, t_guess, *a, **k):
+        seen.append((t_guess, k.get("search")))
+        return orig(t, x, t_guess, *a, **k)
+
+    for seed in (25907478, 1, 2):
+        tr, truth = synthetic_trace(slow_sls, 0.264098, FRICTION / M, fs=5000.0, noise=2e-6,
+                                    seed=seed)
+        seen.clear()
+        steps.fit_departure = spy
+        try:
+            k = analyse_impact(tr, RigParams(M=M, R=R, friction_force=FRICTION,
+                                             surface_position=None, profile="sphere"))
+        finally:
+            steps.fit_departure = orig
+        lag = (seen[0][0] - truth["t_onset"]) / dt
+        assert lag > 16.0, lag  # the case the default +-8 samples cannot reach
+        assert seen[0][1] >= lag, seen[0]
+        err = (k.t_onset - truth["t_onset"]) / dt
+        assert abs(err) <= 4.0, err  # samples (before: +22)
+        assert abs(k.u_max / truth["u_max"] - 1) <= 0.02, k.u_max / truth["u_max"]
+        assert 3.0 <= k.provenance["onset_fit"]["p"] <= 4.5

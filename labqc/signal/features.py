@@ -278,7 +278,10 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
         return float(r @ r)
 
     best = (np.inf, g0, float(np.clip(3.5, p_lo, p_hi)))
-    for t_dep in np.arange(g0 - search, g0 + search + 1e-9, 0.5):
+    # half-sample grid up to the default width; a wider search (a fast-sampled, soft onset)
+    # keeps 16 steps each side (Nelder-Mead refines from the best)
+    step = 0.5 if search <= 8.0 else search / 16.0
+    for t_dep in np.arange(g0 - search, g0 + search + 1e-9, step):
         for p in p_grid:
             c = cost((t_dep, p))
             if c < best[0]:

@@ -633,11 +633,12 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
     while i_win < i_pk and pil.x[i_win] < frac_level:
         i_win += 1
     sel = ap.i_start + np.flatnonzero(ok[ap.i_start: i_win + 1])
+    search = _onset_search(t, x, pre, i_on_r, i_win, ap.i_start, p.dt, lim)
 
     def departure(idx):
         return fit_departure(t[idx], x[idx], float(t[i_on_r]), 1, t_ref=float(t[i_on_r]),
                              acceleration=ap.accel_prior, n_terms=lim.onset_terms,
-                             p_bounds=lim.onset_p_bounds)
+                             p_bounds=lim.onset_p_bounds, search=search)
 
     try:
         dep_on = departure(sel)
@@ -700,6 +701,29 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
     return Onset(t0=t0, t0_std=t0_std, x_s=x_s, method=method, fit=dep_on,
                  V=float(pre.velocity(t0)), V_std=pre.velocity_std(t0), checks=checks,
                  warnings=tuple(warnings))
+
+
+def _onset_search(t, x, pre: FreeRunFit, i_dep: int, i_win: int, i_start: int, dt: float,
+                  lim: AnalysisLimits = LIMITS) -> float:
+    """Half-width [samples] of the onset fit's grid search around the first departure.
+
+    The first departure (the trace ``departure_sigma`` σ below the free run) lags the onset:
+    a deviation c·s^p that reaches D at the end of the fitted loading (s_end after the onset)
+    exceeds kσ from s = s_end·(kσ/D)^(1/p) on. With the largest admissible p that lag bounds
+    the search; for a soft, long contact sampled fast it is tens of samples (9 ms, 47 samples
+    at 5 kHz for a 60 ms loading), beyond the default 8, where the fit settled at the lower
+    p bound 2-4 ms late. Never further back than the free run's start."""
+    default = 8.0
+    if i_win <= i_dep:
+        return default
+    D = float(pre.position(t[i_win]) - x[i_win])
+    k_sig = lim.departure_sigma * max(pre.sigma, lim.position_floor)
+    if not (math.isfinite(D) and D > k_sig):
+        return default
+    r = (k_sig / D) ** (1.0 / lim.onset_p_bounds[1])
+    span = (float(t[i_win]) - float(t[i_dep])) / dt
+    lag = span * r / (1.0 - r) + lim.departure_run
+    return float(min(max(default, lag), max(i_dep - i_start, default)))
 
 
 # ---------------------------------------------------------------------------------- rebound
