@@ -135,6 +135,7 @@ def round_trip(job: dict) -> dict:
         pri = aux_prior(mat, rng)
         lid = identify_library([imp], job["model"], setup, priors=pri)
         out["library"] = _params(lid, mat)
+        out["library_diag"] = _diag(lid)
         if job["refine"]:
             # as a user gets it: the workflow's check rejects a refinement that misses the
             # trace (labqc.identify.identify applies the same function to the same lid)
@@ -147,6 +148,26 @@ def round_trip(job: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - counted and shown, never hidden
         out["error"] = f"{type(exc).__name__}: {exc}"
     out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _diag(lid) -> dict:
+    """What a miss may depend on: the library fit's misfit, where the solution lies in the
+    table (Pi_tau_theta, shape, chi against the table's range), the auxiliary datum's pull."""
+    from labqc.identify.curves import default_curves
+    from labqc.identify.models import model_spec
+
+    spec = model_spec(lid.model)
+    layered = bool(lid.provenance.get("layer_table"))
+    rng = default_curves(None).ranges(spec.name, layered, "bonded")
+    out = {"chi2": float(lid.chi2), "dof": int(lid.dof), "layered": layered,
+           "Pi_tau_theta": float(lid.pi["Pi_tau_theta"]), "chi": float(lid.pi.get("chi", 0.0)),
+           "range": {k: list(v) for k, v in rng.items()}, "residuals":
+           dict(lid.provenance.get("residuals", {})),
+           "prior_pull": [p.get("pull") for p in lid.priors],
+           "condition_number": float(lid.condition_number)}
+    if spec.shape_key is not None:
+        out["shape"] = float(lid.parameters[spec.shape_key])
     return out
 
 
@@ -173,9 +194,64 @@ def jobs(n: int, refine: bool, models=MODELS, features_only: bool = False,
                                 + 10 * RATES.index(fs) + 5 * (not surface) + k) * 7919 + 11
                         seed += 1_000_003 * seed_offset
                         out.append(dict(model=model, specimen=specimen, fs=fs,
-                                        surface=surface, refine=refine, seed=seed,
+                                        surface=surface, refine=refine, seed=seed, k=k,
                                         features_only=features_only))
     return out
+
+
+def select(todo: list[dict], only: str) -> list[dict]:
+    """Jobs matching every ``key=value`` of ``only`` (comma-separated; keys specimen
+    (half-space / block), fs (Hz), surface (yes / no), k (index within the configuration))."""
+    if not only:
+        return todo
+    conds = [c.split("=", 1) for c in only.split(",") if c.strip()]
+    out = []
+    for j in todo:
+        keep = True
+        for key, val in conds:
+            key, val = key.strip(), val.strip()
+            if key == "specimen":
+                keep &= val in j["specimen"]
+            elif key == "fs":
+                keep &= float(val) == j["fs"]
+            elif key == "surface":
+                keep &= j["surface"] == (val.lower() in ("yes", "true", "1"))
+            elif key == "k":
+                keep &= j["k"] == int(val)
+            else:
+                raise SystemExit(f"--only: unknown key {key!r} (specimen, fs, surface, k)")
+        if keep:
+            out.append(j)
+    return out
+
+
+def dump(rows: list[dict]) -> list[str]:
+    """One line per identified parameter of every round trip: z of the library and the
+    refined result, where the solution lies in the library's table, the misfits."""
+    lines = ["| model | specimen | kHz | surf | seed | param | truth | z lib | z ref | "
+             "in lib/ref | shape | Pi_tau_theta | chi | chi2/dof lib | chi2/dof ref | "
+             "ref accepted | prior pull |",
+             "|" + "---|" * 17]
+    for r in rows:
+        if "error" in r or "library" not in r:
+            continue
+        dg = r.get("library_diag", {})
+        for k, (v, t, s, lo, hi) in r["library"].items():
+            zl = (v - t) / s if s > 0 else math.nan
+            ref = r.get("refined", {}).get(k)
+            zr = (ref[0] - t) / ref[2] if ref and ref[2] > 0 else math.nan
+            inl = "y" if lo <= t <= hi else "N"
+            inr = "" if not ref else ("y" if ref[3] <= t <= ref[4] else "N")
+            pulls = ",".join(f"{p:+.1f}" for p in dg.get("prior_pull", []) if p is not None)
+            lines.append(
+                f"| {r['model']} | {r['specimen']} | {r['fs'] / 1e3:g} | "
+                f"{'y' if r['surface'] else 'n'} | {r['seed']} | {k} | {t:.4g} | {zl:+.2f} | "
+                f"{zr:+.2f} | {inl}/{inr} | {dg.get('shape', math.nan):.3f} | "
+                f"{dg.get('Pi_tau_theta', math.nan):.3g} | {dg.get('chi', math.nan):.3f} | "
+                f"{dg.get('chi2', math.nan) / max(dg.get('dof', 1), 1):.2f} | "
+                f"{r.get('refined_chi2_red', math.nan):.2f} | "
+                f"{'n' if r.get('refinement_rejected') else 'y'} | {pulls} |")
+    return lines
 
 
 def _cover(z: np.ndarray) -> str:
@@ -249,11 +325,17 @@ def main() -> None:
                          "run 1 for held-out figures)")
     ap.add_argument("--features-only", action="store_true",
                     help="the trace analysis only (no identification)")
+    ap.add_argument("--only", default="",
+                    help="a subset: comma-separated key=value (specimen=block, fs=5000, "
+                         "surface=no, k=0)")
+    ap.add_argument("--dump", action="store_true",
+                    help="also one line per identified parameter of every round trip")
     ap.add_argument("--out", default=str(RESULTS / "uncertainty_coverage.md"))
     args = ap.parse_args()
     n = 1 if args.quick else args.n
     todo = jobs(n, args.refine, tuple(args.models.split(",")), args.features_only,
                 args.seed_offset)
+    todo = select(todo, args.only)
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(max_workers=max(args.workers, 1)) as pool:
@@ -281,6 +363,9 @@ def main() -> None:
                   f"result reported): {rejected}.", ""]
     lines += summarise(rows) + ["", "Features by configuration (inside 95 %, largest |z|):",
                                 ""] + breakdown(rows)
+    if args.dump:
+        lines += ["", "Every identified parameter (z = (estimate - truth) / stated std):",
+                  ""] + dump(rows)
     if errors:
         lines += ["", "Failed round trips:", ""] + [
             f"- {r['model']} {r['specimen']} {r['fs']:g} Hz surface={r['surface']}: "
