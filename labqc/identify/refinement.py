@@ -51,7 +51,7 @@ from labqc.solvers import Impactor, simulate
 from labqc.solvers.hertz import hertz_scales
 from labqc.solvers.smooth import simulate_smooth, smooth_plan
 
-__all__ = ["RefineSettings", "refine", "data_tolerance"]
+__all__ = ["RefineSettings", "refine", "data_tolerance", "error_budget"]
 
 
 def data_tolerance(data) -> float:
@@ -66,11 +66,79 @@ def data_tolerance(data) -> float:
 def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
+
+def error_budget(J, cov_stat, delta, n_trace_rows: int, scale: float, nq: int, names,
+                 dparam_dq) -> tuple[np.ndarray, dict]:
+    """Add the forward model's numerical error to a least-squares covariance and split
+    every material parameter's variance into its sources.
+
+    Parameters
+    ----------
+    J : ndarray (n_rows, n_x)
+        Jacobian of the normalised residuals (trace rows first, then the priors').
+    cov_stat : ndarray (n_x, n_x)
+        Statistical covariance, ``scale * (JᵀJ)⁻¹``.
+    delta : ndarray (n_rows,)
+        Estimated numerical error of the simulated trajectory at every row, in units of the
+        row's noise (zero for the priors).
+    n_trace_rows : int
+        Rows that come from the traces.
+    scale : float
+        Factor of ``cov_stat`` over ``(JᵀJ)⁻¹`` (max(1, chi²/dof)).
+    nq : int
+        Leading entries of x that are the material parameters ``names``.
+    dparam_dq : array_like (nq,)
+        d(parameter)/dq, to state the standard deviations in the parameters' units.
+
+    Returns
+    -------
+    cov : ndarray
+        ``cov_stat + b bᵀ``, b = J⁺ delta the parameter shift the error would cause (a
+        systematic error of unknown sign, its estimate taken as one standard uncertainty).
+    budget : dict
+        ``variance_fraction`` and ``std`` per parameter and term (``trace noise``,
+        ``auxiliary data``, ``numerical``; the fractions sum to 1), ``numerical``:
+        ``shift_over_std`` (b over the statistical std), ``rms_over_noise`` of delta.
+    """
+    delta = np.asarray(delta, float)
+    budget = {"terms": {"trace noise": "the trace samples' noise (times max(1, chi2/dof))",
+                        "auxiliary data": "the priors' stated uncertainties",
+                        "numerical": "the forward model's numerical error (solver "
+                                     "tolerance, FE resolution), propagated to the "
+                                     "parameters"},
+              "variance_fraction": {}, "std": {},
+              "numerical": {"rms_over_noise": float(np.sqrt(np.mean(delta[:n_trace_rows] ** 2)))
+                            if n_trace_rows else 0.0, "shift_over_std": {}}}
+    if J is None or not np.all(np.isfinite(cov_stat)) or not np.all(np.isfinite(J)):
+        return cov_stat, budget
+    C = cov_stat / scale
+    Jt, Jp = J[:n_trace_rows], J[n_trace_rows:]
+    v_trace = scale * np.einsum("ij,jk,ki->i", C, Jt.T @ Jt, C)
+    v_prior = (scale * np.einsum("ij,jk,ki->i", C, Jp.T @ Jp, C) if Jp.size
+               else np.zeros(C.shape[0]))
+    b = np.linalg.lstsq(J, delta, rcond=None)[0] if np.any(delta) else np.zeros(J.shape[1])
+    cov = cov_stat + np.outer(b, b)
+    dp = np.abs(np.asarray(dparam_dq, float))
+    for i, name in enumerate(names[:nq]):
+        parts = {"trace noise": float(v_trace[i]), "auxiliary data": float(v_prior[i]),
+                 "numerical": float(b[i] ** 2)}
+        tot = sum(parts.values())
+        budget["variance_fraction"][name] = {k: (v / tot if tot > 0 else 0.0)
+                                             for k, v in parts.items()}
+        budget["std"][name] = {k: float(dp[i] * math.sqrt(max(v, 0.0)))
+                               for k, v in parts.items()}
+        stat = math.sqrt(max(v_trace[i] + v_prior[i], 0.0))
+        budget["numerical"]["shift_over_std"][name] = float(b[i] / stat) if stat > 0 else 0.0
+    return cov, budget
+
 _FAIL = 1e3
 #: smooth mode: the fit's own solver tolerance at most this tight (finer: by correction)
 _FIT_TOL = 1e-4
 #: smooth mode: re-plan when a material coordinate (log E, shape, log tau) moved this far
 _REPLAN = 0.2
+#: convergence rate of the FE model in its resolution (measured, benchmarks/fe.py; the rate
+#: labqc.solvers.layer.resolution_for_tol assumes)
+_FE_RATE = 1.8
 
 
 @dataclass(frozen=True)
@@ -187,15 +255,32 @@ class _Impact:
             [2000.0] if self.fit_surface else [])
         self.n_res = self.t.size + (0 if self.vel is None else self.vel[0].size)
         self.corr = None
+        self.num = None  # (times from onset, estimated numerical error of the model [m])
+
+    def difference(self, a, b, d):
+        """(grid of times from onset, positions of ``a`` - ``b`` on it) over the fitted
+        samples (the free rebound after each simulation's separation included)."""
+        lo = float(self.t[0] - self.t0) - 6.0 * self.dt
+        hi = float(self.t[-1] - self.t0) + 6.0 * self.dt
+        tg = np.linspace(max(lo, 0.0), max(hi, 1e-9), 4001)
+        return tg, simulated_position(a, tg, d) - simulated_position(b, tg, d)
 
     def set_correction(self, fine, coarse, d):
         """Add ``fine - coarse`` (positions from onset of two simulations at the start) to
         every simulated position: the fine FE model's trajectory at the cost of the coarse
         one, to first order in the parameter change (defect correction)."""
-        lo = float(self.t[0] - self.t0) - 6.0 * self.dt
-        hi = float(self.t[-1] - self.t0) + 6.0 * self.dt
-        tg = np.linspace(max(lo, 0.0), max(hi, 1e-9), 4001)
-        self.corr = (tg, simulated_position(fine, tg, d) - simulated_position(coarse, tg, d))
+        self.corr = self.difference(fine, coarse, d)
+
+    def numerical_rows(self, loc) -> np.ndarray:
+        """The estimated numerical error of the fitted trajectory at the samples, in units of
+        the trace noise (zero before the onset; the approach is exact)."""
+        if self.num is None:
+            return np.zeros(self.n_res)
+        tp = self.t - self.t0 - loc[0] * self.dt
+        e = np.where(tp < 0, 0.0, np.interp(tp, self.num[0], self.num[1])) / self.sigma
+        if self.vel is not None:
+            e = np.concatenate([e, np.zeros(self.vel[0].size)])
+        return e
 
     @property
     def n_local(self) -> int:
@@ -286,6 +371,7 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     cache: dict[bytes, list] = {}
     tol = s.tol if s.tol is not None else data_tolerance(data)
     plans: dict[int, object] = {}
+    budget_runs: dict[int, dict] = {}  # how each impact's numerical error was estimated
     fe_res = s.fe_resolution or DEFAULT_RESOLUTION
     # the fit runs at tol_fit (and the FE model at fe_res); a fine run at tol (and the FE
     # resolution tol asks for) at the plan point corrects it (defect correction)
@@ -305,13 +391,52 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
                 fe = plans[k].solver == "fe"
                 fine_res = resolution_for_tol(tol) if s.fe_resolution is None else fe_res
                 dk.corr = None
+                d_k = float(xc[offs[k] + 2])
+                coarse = simulate_smooth(mat0, imp0, plans[k])
                 if tol < tol_fit or (fe and fine_res > fe_res):
                     fine = (simulate_layer(mat0, imp0, setup.specimen(), tol=tol,
                                            resolution=fine_res) if fe else
                             simulate(mat0, imp0, setup.specimen(), tol=tol))
-                    dk.set_correction(fine, simulate_smooth(mat0, imp0, plans[k]),
-                                      float(xc[offs[k] + 2]))
+                    dk.set_correction(fine, coarse, d_k)
                     n_sim[0] += 2
+                    # the fine model's own error, from the two levels (Richardson): the
+                    # solver error goes as tol, the FE discretisation's as resolution^-1.8
+                    ratios = [tol / tol_fit] if tol < tol_fit else []
+                    if fe and fine_res > fe_res:
+                        ratios.append((fe_res / fine_res) ** _FE_RATE)
+                    kappa = max(r / (1.0 - r) for r in ratios)
+                    dk.num = (dk.corr[0], kappa * dk.corr[1])
+                    budget_runs[k] = {"estimate": "defect correction (Richardson)",
+                                      "tol": [tol_fit, tol], "fe_resolution":
+                                      [fe_res, fine_res] if fe else None, "factor": kappa}
+                    if fe and fine_res <= fe_res and fine_res < 64:
+                        # the resolution was not refined (given): its error from a check
+                        # run at twice the resolution
+                        chk_res = min(2 * fine_res, 64)
+                        chk = simulate_layer(mat0, imp0, setup.specimen(), tol=tol,
+                                             resolution=chk_res)
+                        n_sim[0] += 1
+                        r = (fine_res / chk_res) ** _FE_RATE
+                        tg, diff = dk.difference(chk, fine, d_k)
+                        dk.num = (tg, dk.num[1] + diff / (1.0 - r))
+                        budget_runs[k]["fe_check"] = {"fe_resolution": [fine_res, chk_res],
+                                                      "factor": 1.0 / (1.0 - r)}
+                else:
+                    # one check run a level finer than the fitted model (tol / 4, and twice
+                    # the FE resolution up to 64): the model's error is (check - model) /
+                    # (1 - r), r the ratio of the two levels' errors
+                    chk_res = min(2 * fe_res, 64)
+                    chk = (simulate_layer(mat0, imp0, setup.specimen(), tol=tol_fit / 4,
+                                          resolution=chk_res) if fe else
+                           simulate(mat0, imp0, setup.specimen(), tol=tol_fit / 4))
+                    n_sim[0] += 2
+                    r = max(0.25, (fe_res / chk_res) ** _FE_RATE if fe and chk_res > fe_res
+                            else 0.0)
+                    tg, diff = dk.difference(chk, coarse, d_k)
+                    dk.num = (tg, diff / (1.0 - r))
+                    budget_runs[k] = {"estimate": "check run", "tol": [tol_fit, tol_fit / 4],
+                                      "fe_resolution": [fe_res, chk_res] if fe else None,
+                                      "factor": 1.0 / (1.0 - r)}
             except SimulationError as exc:
                 raise LabqcError(f"impact {dk.imp.label or k}: the refinement cannot simulate "
                                  f"its starting point: {exc}") from None
@@ -442,11 +567,14 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     # 1e-7 steps in tests/test_solver_smooth.py) is reliable and used as it is.
     warnings: list[str] = []
     steps = np.full(nq, max(s.diff_step, 1e-3))
+    J_fin = None
     try:
         if s.smooth:
-            cov_all, cond = covariance(np.asarray(sol.jac, float))
+            J_fin = np.asarray(sol.jac, float)
+            cov_all, cond = covariance(J_fin)
         for _ in range(0 if s.smooth else 3):
             J = jac(x, central=True, steps=steps)
+            J_fin = J
             cov_all, cond = covariance(J)
             sq = np.sqrt(np.maximum(np.diag(cov_all)[:nq], 0.0))
             new = np.clip(0.5 * sq, s.diff_step, 0.3)
@@ -456,10 +584,43 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
     except np.linalg.LinAlgError:
         cond = math.inf
         cov_all = np.full((x.size, x.size), np.inf)
-    cov = cov_all[:nq, :nq]
+    if not s.smooth:
+        # adaptive mode: the numerical error from a check run at tol / 4 at the solution
+        mat_x = spec.material(spec.params_from_q(x[:nq]), setup.nu)
+        for k, dk in enumerate(data):
+            loc = x[offs[k]:offs[k] + dk.n_local]
+            imp_k = Impactor(R=setup.R, M=setup.M, V=float(loc[1]),
+                             friction=float(loc[2]) * setup.M, shape=setup.shape)
+            try:
+                model_k = simulate(mat_x, imp_k, setup.specimen(), tol=tol)
+                chk_k = simulate(mat_x, imp_k, setup.specimen(), tol=tol / 4)
+            except SimulationError:
+                continue
+            n_sim[0] += 2
+            tg, diff = dk.difference(chk_k, model_k, float(loc[2]))
+            dk.num = (tg, diff / 0.75)
+            budget_runs[k] = {"estimate": "check run", "tol": [tol, tol / 4],
+                              "fe_resolution": None, "factor": 1.0 / 0.75}
     q = x[:nq]
+    n_imp_rows = sum(d.n_res for d in data)
+    delta = np.concatenate([d.numerical_rows(x[offs[k]:offs[k] + d.n_local])
+                            for k, d in enumerate(data)] + [np.zeros(len(priors))])
+    cov_all, budget = error_budget(J_fin, cov_all, delta, n_imp_rows, max(s2, 1.0), nq,
+                                   list(spec.param_names), np.diag(spec.jacobian_params(q)))
+    budget["numerical"]["per_impact"] = [budget_runs.get(k) for k in range(len(data))]
+    budget["numerical"]["max_abs_m"] = max(
+        (float(np.max(np.abs(d.num[1]))) for d in data if d.num is not None), default=0.0)
+    cov = cov_all[:nq, :nq]
     params, conf, intervals, corr = _param_stats(spec, q, cov)
     names = list(params)
+    dominated = [k for k, f in budget["variance_fraction"].items()
+                 if f.get("numerical", 0.0) > 0.5]
+    if dominated:
+        warnings.append(
+            "the forward model's numerical error dominates the uncertainty of "
+            + ", ".join(f"{k} ({100 * budget['variance_fraction'][k]['numerical']:.0f} % of "
+                        "its variance)" for k in dominated)
+            + ": a tighter tol or a finer fe_resolution would narrow it")
     for i in range(nq):
         for j in range(i + 1, nq):
             if np.isfinite(corr[i, j]) and abs(corr[i, j]) > 0.95:
@@ -532,7 +693,7 @@ def refine(impacts, model: str, start, setup: RigSetup | None = None, *, priors=
         "time_per_impact_s": (t_end - t_begin) / len(data), "status": sol.message,
         "solver": ("mdr" if setup.is_halfspace else "fe (where the finite size matters)"),
         "tol": tol, "tol_fit": tol_fit, "mode": "smooth" if s.smooth else "adaptive",
-        "corrected": [d.corr is not None for d in data],
+        "corrected": [d.corr is not None for d in data], "error_budget": budget,
         "plans": [{"solver": p.solver, "steps": p.n_steps} for p in plans.values()],
     }
     prov = {"software": "labqc", "version": __version__, "method": "refine",

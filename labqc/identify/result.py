@@ -131,6 +131,15 @@ class Identification:
         return identifiability(self)
 
     @property
+    def error_budget(self) -> dict[str, Any] | None:
+        """Where each parameter's variance comes from (trace noise, auxiliary data, the
+        forward model's numerical error; :func:`labqc.identify.refinement.error_budget`),
+        or None when the method does not state one."""
+        if self.refinement is not None and "error_budget" in self.refinement:
+            return self.refinement["error_budget"]
+        return self.provenance.get("error_budget")
+
+    @property
     def relative_uncertainty(self) -> dict[str, float]:
         """confidence / |value| per parameter."""
         return {k: (self.confidence[k] / abs(v) if v else math.inf)
@@ -156,6 +165,7 @@ class Identification:
             "correlation": {"names": names, "matrix": np.asarray(self.correlation).tolist()},
             "condition_number": self.condition_number,
             "identifiability": self.identifiability,
+            "error_budget": self.error_budget,
             "chi2": self.chi2,
             "dof": self.dof,
             "features": list(self.features),
