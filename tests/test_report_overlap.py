@@ -13,18 +13,17 @@ from labqc.report.layout import Document
 TOL_PX = 1.0
 
 
-def overlapping_texts(fig, tol_px: float = TOL_PX) -> list[tuple[str, str, float, float]]:
-    """Pairs of visible non-empty texts of ``fig`` whose boxes intersect by more than
-    ``tol_px`` in both directions: ``[(text a, text b, overlap x, overlap y), ...]``."""
+def drawn_texts(fig):
+    """Draw ``fig`` with Agg: ``(canvas, renderer, the Text artists actually drawn)`` (not,
+    e.g., tick labels outside the view)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.text import Text
 
-    fig.set_dpi(100)
     canvas = FigureCanvasAgg(fig)
     drawn = []
     original = Text.draw
 
-    def record(self, renderer):  # only what matplotlib draws (not ticks outside the view)
+    def record(self, renderer):
         drawn.append(self)
         return original(self, renderer)
 
@@ -33,7 +32,14 @@ def overlapping_texts(fig, tol_px: float = TOL_PX) -> list[tuple[str, str, float
         canvas.draw()
     finally:
         Text.draw = original
-    renderer = canvas.get_renderer()
+    return canvas, canvas.get_renderer(), drawn
+
+
+def overlapping_texts(fig, tol_px: float = TOL_PX) -> list[tuple[str, str, float, float]]:
+    """Pairs of visible non-empty texts of ``fig`` whose boxes intersect by more than
+    ``tol_px`` in both directions: ``[(text a, text b, overlap x, overlap y), ...]``."""
+    fig.set_dpi(100)
+    _canvas, renderer, drawn = drawn_texts(fig)
     W, H = fig.bbox.width, fig.bbox.height
     texts, boxes = [], []
     for t in drawn:

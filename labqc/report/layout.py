@@ -377,8 +377,11 @@ class Document:
     def finish(self, first: int = 1, total: int | None = None) -> list:
         """Add the footers (``page i of n``; this document's pages numbered from ``first``
         of ``total``, default: this document alone) and return the figures."""
+        from labqc.report.ticks import lean_ticks
+
         n = len(self.pages) if total is None else total
         for k, fig in enumerate(self.pages, first):
+            lean_ticks(fig)
             fig.text(_MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1], self.footer,
                      fontsize=8, color=COLORS["grey"])
             fig.text(1.0 - _MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1],

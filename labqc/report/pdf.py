@@ -32,21 +32,8 @@ RC = {"pdf.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
 MIN_PAGES_PER_WORKER = 6
 
 
-def _agg():
-    import matplotlib
-
-    # the report never needs a display; pyplot is not used, the backend only matters for
-    # savefig's canvas selection
-    if matplotlib.get_backend().lower() not in ("agg", "pdf"):
-        try:
-            matplotlib.use("Agg")
-        except Exception:  # noqa: BLE001 - an interactive session keeps its backend
-            pass
-
-
 def report_figures(result) -> list[tuple[str, object]]:
     """``[(page title, matplotlib Figure), ...]`` of the report of a :class:`LotResult`."""
-    _agg()
     doc = _pages.build_document(result)
     figs = doc.finish()
     return list(zip(doc.titles, figs, strict=True))
@@ -238,7 +225,8 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
 
     from labqc.report.archive import finish_pdf
 
-    _agg()
+    # no backend is selected: the pages are Figure objects (no pyplot) drawn by explicit
+    # canvases (PdfPages, savefig(format="png")); resolving one would import pyplot (0.4 s)
     with matplotlib.rc_context(RC), _lean_font_subsets():
         meta, created = _metadata(result)
         with atomic_path(path) as tmp, tempfile.TemporaryDirectory(
