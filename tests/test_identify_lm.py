@@ -2,7 +2,9 @@
 
 Oracles: the normal-equation solution of a linear least-squares problem, the exact zero of
 an exponential fit, the projected solution of a box-constrained linear problem (KKT
-conditions checked by hand), and a single-start run for each start of a batch.
+conditions checked by hand), a single-start run for each start of a batch, the exact zero at
+the end of Rosenbrock's curved valley, and the closed-form Jacobian and Hessians of quadratic
+residuals (the second-order stencil).
 """
 
 from __future__ import annotations
@@ -10,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from labqc.identify.lm import levenberg_marquardt, levenberg_marquardt_many
+from labqc.identify import _lm_kernels as LK
+from labqc.identify.lm import SECOND_ORDER_STEP, levenberg_marquardt, levenberg_marquardt_many
 
 
 def _linear_rows(A, b):
@@ -75,7 +78,8 @@ def test_start_outside_box_is_clipped():
     assert np.all(q >= 0.0) and np.all(q <= 1.0), f"q {q} left the box [0, 1]²"
 
 
-def test_batch_equals_single_starts():
+@pytest.mark.parametrize("second_order", [True, False])
+def test_batch_equals_single_starts(second_order):
     t = np.linspace(0.0, 1.0, 9)
     y = 0.3 + 2.0 * t - 1.5 * t ** 2 + 0.05 * np.sin(17 * t)
 
@@ -85,9 +89,10 @@ def test_batch_equals_single_starts():
 
     starts = [np.array([0.0, 1.0, 0.0]), np.array([1.0, 3.0, -1.0]), np.array([-1, 0.5, 2.0])]
     lo, hi = np.full(3, -10.0), np.full(3, 10.0)
-    batch, calls = levenberg_marquardt_many(rows, starts, [lo] * 3, [hi] * 3)
+    batch, calls = levenberg_marquardt_many(rows, starts, [lo] * 3, [hi] * 3,
+                                            second_order=second_order)
     for s, (qb, cb) in zip(starts, batch, strict=True):
-        qs, cs, _ = levenberg_marquardt(rows, s, lo, hi)
+        qs, cs, _ = levenberg_marquardt(rows, s, lo, hi, second_order=second_order)
         # starts do not interact: the batch only shares the calls of ``rows``
         np.testing.assert_array_equal(qb, qs, err_msg="batched start differs from alone")
         assert cb == cs
@@ -96,3 +101,52 @@ def test_batch_equals_single_starts():
 
 def test_no_starts():
     assert levenberg_marquardt_many(lambda Q: Q, [], [], []) == ([], 0)
+
+
+def _rosenbrock(Q):
+    Q = np.atleast_2d(Q)
+    return np.column_stack([10.0 * (Q[:, 1] - Q[:, 0] ** 2), 1.0 - Q[:, 0]])
+
+
+@pytest.mark.parametrize("q0", [[-1.2, 1.0], [-2.0, 3.0], [2.5, -1.0]])
+def test_second_order_steps_follow_a_curved_valley(q0):
+    """Rosenbrock's valley (zero at (1, 1)): the quadratic model's steps follow the bend; the
+    linear steps crawl along it (the power law's valley on the layer tables, in 2-D)."""
+    lo, hi = np.full(2, -10.0), np.full(2, 10.0)
+    q2, c2, n2 = levenberg_marquardt(_rosenbrock, q0, lo, hi, gn_tol=0.0)
+    q1, c1, n1 = levenberg_marquardt(_rosenbrock, q0, lo, hi, gn_tol=0.0, second_order=False)
+    for q, c, what in ((q2, c2, "second-order"), (q1, c1, "first-order")):
+        np.testing.assert_allclose(q, [1.0, 1.0], rtol=0, atol=1e-6,
+                                   err_msg=f"{what}: the exact zero to 1e-6")
+        assert c < 1e-12, f"{what}: cost {c:.3g} at the exact zero (>= 1e-12)"
+    assert n2 <= 8, f"second-order: {n2} calls (> 8)"
+    assert 2 * n2 <= n1, f"second-order {n2} calls, first-order {n1}: not twice as few"
+
+
+def test_second_order_stencil_gives_exact_derivatives_of_quadratic_residuals():
+    """r_i(q) = a_i + b_i.q + q.C_i.q/2: the stencil's Jacobian and Hessians are exact for a
+    quadratic (second-order forward differences), up to rounding: relative 1e-9 for the
+    Jacobian, 1e-6 for the Hessians (rounding / step², steps 1e-4·max(1, |q|) at |q| ~ 3)."""
+    rng = np.random.default_rng(8)
+    n, m, k = 3, 5, 4
+    a, B = rng.normal(size=m), rng.normal(size=(m, n))
+    C = rng.normal(size=(m, n, n))
+    C = C + np.transpose(C, (0, 2, 1))
+
+    def rows(Q):
+        return a + Q @ B.T + 0.5 * np.einsum("pi,kij,pj->pk", Q, C, Q)
+
+    qs = rng.normal(size=(k, n)) * 3.0
+    ns = 1 + 2 * n + n * (n - 1) // 2
+    H, Q = np.empty((k, n)), np.empty((k * ns, n))
+    LK._stencil_points(qs, SECOND_ORDER_STEP, H, Q)
+    np.testing.assert_array_equal(H, SECOND_ORDER_STEP * np.maximum(1.0, np.abs(qs)))
+    r, J, Hs = np.empty((k, m)), np.empty((k, m, n)), np.empty((k, m, n, n))
+    LK._derivatives(rows(Q), H, r, J, Hs)
+    for t in range(k):
+        np.testing.assert_array_equal(r[t], rows(qs[t:t + 1])[0])
+        J_ref = B + np.einsum("kij,j->ki", C, qs[t])
+        np.testing.assert_allclose(J[t], J_ref, rtol=0, atol=1e-9 * np.abs(J_ref).max(),
+                                   err_msg="Jacobian")
+        np.testing.assert_allclose(Hs[t], C, rtol=0, atol=1e-6 * np.abs(C).max(),
+                                   err_msg="Hessians")

@@ -87,3 +87,40 @@ def test_kernel_equals_the_slow_valid_run_path_on_the_pl_layer_table():
         np.testing.assert_allclose(fast[k][~both_nan], ref[~both_nan], rtol=1e-10,
                                    err_msg=f"query {k}")
     assert n_nan < n, "some queries have values"
+
+
+def test_contracted_pl_layer_table_equals_the_slow_path_next_to_missing_nodes():
+    """The layer table at a fixed Poisson ratio (what identification queries): contracted
+    cell by cell, so the cells with missing nodes need no full-table fallback; the same
+    values (rtol 1e-10) and missing values as the slow valid-run path."""
+    lib = load_library()
+    ti = _table_interpolator(lib.table("PL", chi=1.0, base="bonded"))
+    c1, c2, c3 = ti._c
+    fin = np.isfinite(ti.Z).all(axis=(0, 1, 2, 4))
+    incomplete = np.flatnonzero(~(fin[:-1] & fin[1:]))
+    rng = np.random.default_rng(5)
+    n = 40
+    from labqc.library.interp import _untransform
+
+    n_val = 0
+    for nu in (0.0, 0.3, 0.37, 0.45):
+        con = ti.contract(2, nu)
+        assert con.complete_cells.all(), "no x cell needs the full table"
+        cells = rng.choice(incomplete, n)
+        qx = ti.x[cells] + rng.uniform(0, 1, n) * (ti.x[cells + 1] - ti.x[cells])
+        q1 = np.where(rng.uniform(size=n) < 0.5, rng.uniform(c1[-2], c1[-1], n),
+                      rng.uniform(c1[0], c1[-1], n))  # half next to the shape node 1.0
+        q2 = rng.uniform(c2[0], c2[-1], n)
+        got = con([q1, q2], qx)
+        names = list(got)
+        for k in range(n):
+            ref = _slow(ti, q1[k], q2[k], nu, qx[k])
+            ref = np.array([float(_untransform(nm, np.array([ref[r]]))[0])
+                            for r, nm in enumerate(names)])
+            fast = np.array([got[nm][k] for nm in names])
+            assert np.array_equal(np.isnan(ref), np.isnan(fast)), f"nu {nu}, query {k}: NaNs"
+            ok = np.isfinite(ref)
+            n_val += int(ok.any())
+            np.testing.assert_allclose(fast[ok], ref[ok], rtol=1e-10,
+                                       err_msg=f"nu {nu}, query {k}")
+    assert n_val > 0, "some queries have values"

@@ -157,23 +157,45 @@ def test_error_estimate_is_zero_for_exact_data_and_scales_with_h():
 
 def test_contracted_axis_gives_the_same_interpolant():
     """TableInterpolator.contract: fixing one smooth axis first (its spline weights applied
-    to node values and x-slopes) gives the full interpolant to rounding (1e-12) where the
-    table is complete; complete_cells marks the x cells next to a missing node."""
+    to node values and x-slopes) gives the full interpolant to rounding (1e-12). The last
+    smooth axis (the one the kernel contracts first) is contracted cell by cell with the
+    valid-run weights, so that holds in every x cell, also next to a missing node (same
+    values, same missing values); for another axis complete_cells marks the x cells next to
+    a missing node, where the full interpolant must be used."""
     rng = np.random.default_rng(11)
     c1, c2, x = np.linspace(0, 1, 6), np.array([0.0, 0.2, 0.3, 0.4, 0.45]), np.linspace(-2, 2, 9)
     vals = {"Pi_u": np.exp(rng.normal(0, 0.1, (6, 5, 9))), "Pi_rest": rng.uniform(0.1, 0.9,
                                                                                    (6, 5, 9))}
     vals["Pi_rest"][2, 3, 7] = np.nan  # one missing node
+    vals["Pi_rest"][4, 1, 2] = np.nan  # and one whose neighbours in c2 leave a run of one
+    vals["Pi_rest"][4, 0, 2] = np.nan
     full = TableInterpolator([c1, c2], x, vals)
-    for nu in (0.0, 0.3, 0.37):
+    n = 400
+    n_missing = 0
+    for nu in (0.0, 0.3, 0.37, 0.45):
         con = full.contract(1, nu)
-        n = 200
+        assert con.complete_cells.all(), "the last axis is contracted in every cell"
         q1, qx = rng.uniform(0, 1, n), rng.uniform(-2, 2, n)
+        qx[:100] = rng.uniform(x[6], x[8], 100)  # the cells next to the missing node
+        qx[100:150] = rng.uniform(x[1], x[3], 50)
         a = con([q1], qx)
         b = full([q1, np.full(n, nu)], qx)
+        for k in vals:
+            assert np.array_equal(np.isnan(a[k]), np.isnan(b[k])), f"{k} at nu={nu}: NaNs"
+            ok = np.isfinite(b[k])
+            assert ok.sum() > n // 2
+            np.testing.assert_allclose(a[k][ok], b[k][ok], rtol=1e-12,
+                                       err_msg=f"{k} at nu={nu}")
+        n_missing += int(np.isnan(b["Pi_rest"]).sum())
+    assert n_missing > 0, "some queries' stencils need the missing nodes (no value)"
+    for s1 in (0.0, 0.55):  # the first axis: exact where the table is complete
+        con = full.contract(0, s1)
+        q2, qx = rng.uniform(0, 0.45, n), rng.uniform(-2, 2, n)
+        a = con([q2], qx)
+        b = full([np.full(n, s1), q2], qx)
         cell = np.clip(np.searchsorted(x, qx, side="right") - 1, 0, x.size - 2)
         ok = con.complete_cells[cell]
         assert not con.complete_cells[6] and not con.complete_cells[7] and ok.any()
         for k in vals:
             np.testing.assert_allclose(a[k][ok], b[k][ok], rtol=1e-12,
-                                       err_msg=f"{k} at nu={nu}")
+                                       err_msg=f"{k} at shape={s1}")

@@ -63,6 +63,7 @@ class _TablePlan:
             k = names.index(name)
             ti = self.interp.contract(k, float(coord))
             ti.contracted = k
+            ti.all_complete = bool(ti.complete_cells.all())
             self._sliced[key] = ti
         return ti
 
@@ -140,13 +141,15 @@ class LibraryCurves:
         else:
             smooth = [c for i, c in enumerate(coords[:-1]) if i != sl.contracted]
             res = sl(smooth, coords[-1])
-            xn = plan.nodes[-1]
-            ix = np.clip(np.searchsorted(xn, coords[-1], side="right") - 1, 0, xn.size - 2)
-            miss = ~sl.complete_cells[ix]
-            if miss.any():  # missing nodes in the stencil: the full valid-run interpolation
-                full = plan.interp([c[miss] for c in coords[:-1]], coords[-1][miss])
-                for k in res:
-                    res[k][miss] = full[k]
+            if not sl.all_complete:
+                xn = plan.nodes[-1]
+                ix = np.clip(np.searchsorted(xn, coords[-1], side="right") - 1, 0,
+                             xn.size - 2)
+                miss = ~sl.complete_cells[ix]
+                if miss.any():  # cells the contraction does not cover: the full table
+                    full = plan.interp([c[miss] for c in coords[:-1]], coords[-1][miss])
+                    for k in res:
+                        res[k][miss] = full[k]
         flat = np.zeros(x.size, dtype=np.intp)
         if errors:
             for nodes, stride, c in zip(plan.nodes, plan.strides, coords, strict=True):

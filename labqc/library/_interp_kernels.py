@@ -134,17 +134,19 @@ def _contract(c, f, w, j, q, s, sub, diag, sup, rhs):
 
 
 @njit(cache=True)
+def _spline_work(n):
+    """Work arrays of the spline routines for axes of up to n nodes: s, sub, diag, sup, rhs
+    and f (f zeroed)."""
+    return (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n))
+
+
+@njit(cache=True)
 def _slope_matrix(c, S):
     """S (n x n): node slopes of the not-a-knot spline through (c, f) are S @ f."""
     n = c.size
     if n < 2:
         return
-    f = np.zeros(n)
-    s = np.empty(n)
-    sub = np.empty(n)
-    diag = np.empty(n)
-    sup = np.empty(n)
-    rhs = np.empty(n)
+    s, sub, diag, sup, rhs, f = _spline_work(n)
     for k in range(n):
         f[:] = 0.0
         f[k] = 1.0
@@ -258,28 +260,86 @@ def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, r
 
 
 @njit(cache=True)
-def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
-    """Interpolate V (nx, n1, n2, n3, R) with x-slopes Dx at the N queries into out (N, R).
+def _cells(V, Dx, C):
+    """The kernel's cell layout: C[i] = (V[i], Dx[i], V[i + 1], Dx[i + 1]) for every x cell i
+    (V, Dx: (nx, n1, n2, n3, R); C: (nx - 1, 4, n1, n2, n3, R))."""
+    nx = V.shape[0]
+    for i in range(nx - 1):
+        C[i, 0] = V[i]
+        C[i, 1] = Dx[i]
+        C[i, 2] = V[i + 1]
+        C[i, 3] = Dx[i + 1]
 
-    The x axis comes first so that the nodes a query needs (two x nodes, every node of the
-    smooth axes) lie together in memory.
+
+@njit(cache=True)
+def _contract_cells(c, S, q, C, out):
+    """Fix the last smooth axis (nodes c, slope matrix S) at q, cell by cell.
+
+    C (nc, 4, M, n, R): the cell layout of :func:`_cells` with the other smooth axes
+    flattened to M and the contracted axis next; out (nc, 4, M, R). In x cell i a column's
+    Hermite values along x are valid at the nodes valid at both ends of the cell; the
+    kernel's valid-run spline along the axis through those nodes is linear in them, so its
+    weights (the full-axis ones for a complete column, :func:`_run_weights` otherwise, NaN
+    if the query's interval is not in a run) applied to the four cell arrays give the same
+    value as contracting after the Hermite step (to rounding) -- in every cell, including
+    those next to missing nodes. Axes of more than ``_MAX_CACHED_AXIS`` nodes: False, out
+    untouched (the caller keeps the full table for cells with missing nodes)."""
+    nc, _, M, n, R = C.shape
+    if n > _MAX_CACHED_AXIS:
+        return False
+    j = _locate(c, q)
+    w_full = np.empty(n)
+    _weights(c, S, j, q, w_full)
+    w = np.empty(n)
+    s, sub, diag, sup, rhs, f = _spline_work(n)
+    for i in range(nc):
+        for m in range(M):
+            mask = 0
+            for k in range(n):
+                ok = True
+                for e in range(4):
+                    for r in range(R):
+                        if np.isnan(C[i, e, m, k, r]):
+                            ok = False
+                if ok:
+                    mask |= 1 << k
+            if mask == (1 << n) - 1:
+                for k in range(n):
+                    w[k] = w_full[k]
+            elif n == 1 or not _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f):
+                for e in range(4):
+                    for r in range(R):
+                        out[i, e, m, r] = np.nan
+                continue
+            for e in range(4):
+                for r in range(R):
+                    acc = 0.0
+                    for k in range(n):
+                        if (mask >> k) & 1:
+                            acc += w[k] * C[i, e, m, k, r]
+                    out[i, e, m, r] = acc
+    return True
+
+
+@njit(cache=True)
+def _interp(c1, c2, c3, S1, S2, S3, cx, C, q1, q2, q3, qx, out):
+    """Interpolate the table in cell layout C (nx - 1, 4, n1, n2, n3, R; :func:`_cells`) at
+    the N queries into out (N, R).
+
+    Cell-major, so that the nodes a query needs (both ends of its x cell with their slopes,
+    every node of the smooth axes) lie together in memory.
 
     S1..S3 are the spline slope matrices of the smooth axes (:func:`_slope_matrix`). Where
     every column is valid at the query's x cell, the value is the weighted sum of the
     columns' Hermite values (fast path); otherwise each axis is contracted with a spline
     through the valid run of nodes around the query (:func:`_spline_valid`).
     """
-    nx, n1, n2, n3, R = V.shape
+    _, _, n1, n2, n3, R = C.shape
     nmax = max(n1, max(n2, max(n3, 2)))
     P = np.empty((n1, n2, n3, R))
     Q = np.empty((n1, n2, R))
     S = np.empty((n1, R))
-    f = np.empty(nmax)
-    s = np.empty(nmax)
-    sub = np.empty(nmax)
-    diag = np.empty(nmax)
-    sup = np.empty(nmax)
-    rhs = np.empty(nmax)
+    s, sub, diag, sup, rhs, f = _spline_work(nmax)
     w1 = np.empty(n1)
     w2 = np.empty(n2)
     w3 = np.empty(n3)
@@ -312,8 +372,8 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, V, Dx, q1, q2, q3, qx, out):
             for b in range(n2):
                 for k in range(n3):
                     for r in range(R):
-                        v = (h00 * V[i, a, b, k, r] + h10 * Dx[i, a, b, k, r]
-                             + h01 * V[i + 1, a, b, k, r] + h11 * Dx[i + 1, a, b, k, r])
+                        v = (h00 * C[i, 0, a, b, k, r] + h10 * C[i, 1, a, b, k, r]
+                             + h01 * C[i, 2, a, b, k, r] + h11 * C[i, 3, a, b, k, r])
                         P[a, b, k, r] = v
                         if np.isnan(v):
                             finite = False

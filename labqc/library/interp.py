@@ -161,9 +161,12 @@ class TableInterpolator:
         self._transpose()
 
     def _transpose(self) -> None:
-        """The kernel's layout of Z and D: x axis first (see ``_interp``)."""
-        self._Zt = np.ascontiguousarray(np.moveaxis(self.Z, 3, 0))
-        self._Dt = np.ascontiguousarray(np.moveaxis(self.D, 3, 0))
+        """The kernel's layout of Z and D: per x cell, both ends' values and slopes
+        (``_interp_kernels._cells``)."""
+        Zt = np.ascontiguousarray(np.moveaxis(self.Z, 3, 0))
+        Dt = np.ascontiguousarray(np.moveaxis(self.D, 3, 0))
+        self._C = np.empty((Zt.shape[0] - 1, 4) + Zt.shape[1:])
+        K._cells(Zt, Dt, self._C)
 
     def contract(self, axis: int, coord: float) -> TableInterpolator:
         """This interpolator with smooth axis ``axis`` fixed at ``coord`` (interpolation
@@ -173,10 +176,15 @@ class TableInterpolator:
         weights) of Hermite values along x, linear in the node values and x-slopes; summing
         values and slopes over one axis with its weights first gives the same interpolant
         (to rounding) on a smaller table (a layer table at a fixed Poisson ratio costs a
-        fifth). That holds where the kernel takes its weighted-sum path, i.e. in the x cells
-        where the whole table is complete: ``complete_cells`` (per x cell) says where; a
-        query elsewhere must use this (full) interpolator, whose valid-run splines treat
-        missing nodes.
+        fifth). The kernel contracts the last smooth axis first, so for that axis the
+        contraction is done per x cell with the weights of the valid-run spline the kernel
+        would use there (``_interp_kernels._contract_cells``): the same interpolant in every
+        cell, also next to missing nodes. For another axis it holds where the kernel takes
+        its weighted-sum path, i.e. in the x cells where the whole table is complete.
+        ``complete_cells`` (per x cell) says where the contracted interpolant is the full
+        one; a query elsewhere must use this (full) interpolator. ``Z`` and ``D`` of the
+        result are the node values and slopes contracted with the full-axis weights (NaN
+        where a node along the axis is missing).
         """
         if not 0 <= axis < self.n_axes:
             raise LabqcError(f"axis {axis} is not a smooth axis (0..{self.n_axes - 1})")
@@ -199,6 +207,14 @@ class TableInterpolator:
         fin = np.isfinite(self.Z).all(axis=(0, 1, 2, 4)) & np.isfinite(self.D).all(
             axis=(0, 1, 2, 4))
         ti.complete_cells = fin[:-1] & fin[1:]
+        if axis == self.n_axes - 1 and not ti.complete_cells.all():
+            # the axes after it are padding (size 1): the cells flatten to (.., M, n, R)
+            nc, R = self._C.shape[0], self._C.shape[-1]
+            Cf = self._C.reshape(nc, 4, -1, c.size, R)
+            out = np.empty((nc, 4, Cf.shape[2], R))
+            if K._contract_cells(c, S, float(coord), Cf, out):
+                ti._C = out.reshape(ti._C.shape)
+                ti.complete_cells = np.ones(nc, dtype=bool)
         return ti
 
     def __call__(self, qcoords, qx) -> dict[str, np.ndarray]:
@@ -212,7 +228,7 @@ class TableInterpolator:
         qs += [np.zeros(qx.size)] * (3 - len(qs))
         out = np.empty((qx.size, len(self.names)))
         K._interp(self._c[0], self._c[1], self._c[2], self._S[0], self._S[1], self._S[2],
-                  self.x, self._Zt, self._Dt, qs[0], qs[1], qs[2], qx, out)
+                  self.x, self._C, qs[0], qs[1], qs[2], qx, out)
         return {name: _untransform(name, out[:, r]) for r, name in enumerate(self.names)}
 
 
