@@ -48,23 +48,40 @@ class _TablePlan:
                 raise LabqcError(f"table {spec.table_id}: error estimate of {k} has "
                                  f"{self.error[k].size} cells, expected {cell_shape}")
         self.tol = float(spec.tol)
+        self.info = model_info(spec.model)
+        names = [a.name for a in spec.axes]
+        self.nu_axis = names.index("nu") if "nu" in names else -1
         self._sliced: dict[tuple, Any] = {}
 
-    def sliced(self, name: str, coord: float):
+    def sliced(self, name: str, coord: float, names=None):
         """The interpolator with smooth axis ``name`` fixed at ``coord`` (interpolation
         coordinate; :meth:`TableInterpolator.contract`), with ``contracted`` (the axis'
-        index) and ``complete_cells``; None if the table has no such axis."""
-        names = [a[0] for a in self.axes[:-1]]
-        if name not in names:
+        index), ``complete_cells`` and ``all_complete``; None if the table has no such
+        axis. ``names``: only these responses (:meth:`TableInterpolator.subset`)."""
+        axes = [a[0] for a in self.axes[:-1]]
+        if name not in axes:
             return None
-        key = (name, float(coord))
+        key = (name, float(coord), None if names is None else tuple(names))
         ti = self._sliced.get(key)
         if ti is None:
-            k = names.index(name)
-            ti = self.interp.contract(k, float(coord))
-            ti.contracted = k
-            ti.all_complete = bool(ti.complete_cells.all())
+            if names is not None:
+                ti = self.sliced(name, coord).subset(names)
+            else:
+                k = axes.index(name)
+                ti = self.interp.contract(k, float(coord))
+                ti.contracted = k
+                ti.all_complete = bool(ti.complete_cells.all())
             self._sliced[key] = ti
+        return ti
+
+    def full(self, names=None):
+        """The table's interpolator, for the responses ``names`` only if given."""
+        if names is None:
+            return self.interp
+        key = ("full", tuple(names))
+        ti = self._sliced.get(key)
+        if ti is None:
+            ti = self._sliced[key] = self.interp.subset(names)
         return ti
 
 
@@ -105,7 +122,7 @@ class LibraryCurves:
 
     def responses(self, model: str, shape, Pi_tau_theta, chi=0.0, nu=0.0, base="bonded",
                   layered: bool = False, errors=RESPONSES, with_status: bool = True,
-                  fixed=None) -> dict[str, Any]:
+                  fixed=None, names=None) -> dict[str, Any]:
         """Responses at query points inside the table's ranges; see :meth:`SimulationCurves`.
 
         The same interpolation and error estimate as :meth:`MasterCurveLibrary.lookup` (the
@@ -116,30 +133,48 @@ class LibraryCurves:
         ...). Tested equal to ``lookup`` to the last bit. ``errors`` names the responses whose
         error estimate is wanted (all by default; the others are left out of ``error``);
         ``with_status=False`` skips the status of points without a value (``status`` is
-        None; ``ok`` is still given).
+        None; ``ok`` is still given). ``names``: only these responses (and Pi_u, Pi_rest,
+        which ``ok`` needs, and those in ``errors``) are interpolated and returned (the
+        kernel's cost is proportional to their number; the values are the same).
         """
-        plan = self._plan(check_model(model), bool(layered), base)
+        plan = self._plans.get((model, bool(layered), base))
+        if plan is None:
+            plan = self._plan(check_model(model), bool(layered), base)
+            self._plans[(model, bool(layered), base)] = plan
+        want = None
+        if names is not None:
+            keep = {"Pi_u", "Pi_rest", *names, *errors}
+            want = tuple(k for k in RESPONSES if k in keep)
         x = np.atleast_1d(np.asarray(Pi_tau_theta, float)).ravel()
-        info = model_info(model)
+        info = plan.info
         fixed = info.check_fixed(fixed) if (fixed or info.fixed) else {}
         given = {"Pi_tau_theta": x, "shape": shape, "chi": chi, "nu": nu, **fixed}
-        coords = []
+        coords = []  # per axis: a float (one value for every query) or an array
         for name, lo, hi, coordinate in plan.axes:
             if name in fixed and not lo - 1e-9 * abs(lo) <= fixed[name] <= hi + 1e-9 * abs(hi):
                 raise LabqcError(f"{model}: the fixed parameter {name} = {fixed[name]:g} is "
                                  f"outside the library's range [{lo:g}, {hi:g}]; use "
                                  "library='simulate' (direct simulation) for other values")
-            v = np.clip(np.asarray(given[name], float), lo, hi)
+            v = np.asarray(given[name], float)
+            if v.ndim == 0:
+                coords.append(float(to_coord(min(max(float(v), lo), hi), coordinate)))
+                continue
+            v = np.minimum(np.maximum(v, lo), hi)  # as np.clip (NaN stays NaN), cheaper
             if v.shape != x.shape:
                 v = np.broadcast_to(v, x.shape)
             coords.append(to_coord(v, coordinate))
+
+        def arrays(cs):
+            return [np.full(x.size, c) if isinstance(c, float) else c for c in cs]
+
         sl = None
-        if layered and np.ndim(nu) == 0:
-            sl = plan.sliced("nu", float(coords[[a[0] for a in plan.axes].index("nu")].flat[0]))
+        if layered and isinstance(coords[plan.nu_axis], float):
+            sl = plan.sliced("nu", coords[plan.nu_axis], want)
         if sl is None:
-            res = plan.interp(coords[:-1], coords[-1])
+            coords = arrays(coords)
+            res = plan.full(want)(coords[:-1], coords[-1])
         else:
-            smooth = [c for i, c in enumerate(coords[:-1]) if i != sl.contracted]
+            smooth = arrays([c for i, c in enumerate(coords[:-1]) if i != sl.contracted])
             res = sl(smooth, coords[-1])
             if not sl.all_complete:
                 xn = plan.nodes[-1]
@@ -147,7 +182,8 @@ class LibraryCurves:
                              xn.size - 2)
                 miss = ~sl.complete_cells[ix]
                 if miss.any():  # cells the contraction does not cover: the full table
-                    full = plan.interp([c[miss] for c in coords[:-1]], coords[-1][miss])
+                    full = plan.full(want)([c[miss] for c in arrays(coords[:-1])],
+                                           coords[-1][miss])
                     for k in res:
                         res[k][miss] = full[k]
         flat = np.zeros(x.size, dtype=np.intp)
@@ -156,7 +192,7 @@ class LibraryCurves:
                 if nodes.size >= 2:
                     j = np.searchsorted(nodes, c, side="right") - 1
                     flat += np.clip(j, 0, nodes.size - 2) * stride
-        out = {k: np.asarray(res[k], float) for k in RESPONSES}
+        out = {k: np.asarray(res[k], float) for k in (want or RESPONSES)}
         err = {}
         for k in errors:
             v = out[k]
@@ -243,10 +279,10 @@ class SimulationCurves:
 
     def responses(self, model: str, shape, Pi_tau_theta, chi=0.0, nu=0.0, base="bonded",
                   layered: bool = False, errors=RESPONSES, with_status: bool = True,
-                  fixed=None) -> dict[str, Any]:
-        """Responses at every query point, each by one simulation (``errors`` and
-        ``with_status`` are accepted
-        for the interface of :meth:`LibraryCurves.responses`; all errors are returned).
+                  fixed=None, names=None) -> dict[str, Any]:
+        """Responses at every query point, each by one simulation (``errors``,
+        ``with_status`` and ``names`` are accepted for the interface of
+        :meth:`LibraryCurves.responses`; all responses and errors are returned).
         ``fixed`` holds the values of the model's fixed parameters (scalars), if it has any.
 
         Returns a dict with arrays ``Pi_u``, ``Pi_rest``, ``Pi_a``, ``t_u_theta``,

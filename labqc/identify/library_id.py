@@ -246,7 +246,8 @@ class _Problem:
         r = self.curves.responses(self.spec.name, shape, Pc.ravel(), chic.ravel(), self.nu,
                                   self.base, self.layered,
                                   errors=self._err_keys if full else (), with_status=full,
-                                  fixed=self.spec.fixed_values)
+                                  fixed=self.spec.fixed_values,
+                                  names=None if full else self._err_keys)
         self.n_eval += P.size
         scale = {"u_el": u_el, "theta": theta, "a_el": self.scales1["a_el"][None, :] / fac,
                  "V": self.scales1["V"][None, :]}
@@ -403,7 +404,7 @@ def _scan(pb: _Problem, settings: LibrarySettings) -> list[tuple[np.ndarray, flo
             fin = np.all(np.isfinite(Qe), axis=1)
             p = np.full((Lf.size, len(pb.impacts), len(feats)), np.nan)
             if fin.any():  # (m, n_i, k) at current E; rows without a modulus stay NaN
-                p[fin] = pb.predict(Qe[fin])["pred"][:, :, feats]
+                p[fin] = pb.predict(Qe[fin], full=False)["pred"][:, :, feats]
             w = 1.0 / (np.maximum(pb.sigma[:, feats], settings.scan_floor *
                                   pb.meas[:, feats])) ** 2
             num = np.nansum(p * pb.meas[None, :, feats] * w[None], axis=(1, 2))

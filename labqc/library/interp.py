@@ -217,6 +217,19 @@ class TableInterpolator:
                 ti.complete_cells = np.ones(nc, dtype=bool)
         return ti
 
+    def subset(self, names) -> TableInterpolator:
+        """This interpolator for the responses ``names`` only (the kernel's cost is
+        proportional to their number; values identical to the full interpolator's: every
+        response is interpolated on its own, and a node is valid for all or none)."""
+        idx = [self.names.index(k) for k in names]
+        ti = object.__new__(TableInterpolator)
+        ti.__dict__.update(self.__dict__)
+        ti.names = tuple(self.names[i] for i in idx)
+        ti.Z = np.ascontiguousarray(self.Z[..., idx])
+        ti.D = np.ascontiguousarray(self.D[..., idx])
+        ti._C = np.ascontiguousarray(self._C[..., idx])
+        return ti
+
     def __call__(self, qcoords, qx) -> dict[str, np.ndarray]:
         """Responses at the query points (already in interpolation coordinates, in range).
 
