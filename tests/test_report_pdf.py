@@ -102,18 +102,55 @@ def test_archival_pdf(lot_result, tmp_path):
         assert (None, sec) in titles, f"no bookmark {sec!r}: {titles}"
 
 
-def test_parallel_pages_equal_serial(lot_result, tmp_path, monkeypatch):
-    if not report_pdf._can_fork():
-        pytest.skip("no fork start method, or this process runs threads")
-    seen = []
+#: Run in a fresh process (``python -c``): a test process usually runs threads (pytest
+#: plugins, earlier tests' pools), and the report then refuses to fork - drawing in one
+#: process, which would leave the parallel path untested. argv: result pickle, output PDF,
+#: mode ("split": 2 workers on a forced split; "boom": the drawing fails in a worker).
+_PARALLEL = """
+import json, pickle, sys
+from labqc.errors import LabqcError
+from labqc.report import pdf, write_report
+res = pickle.load(open(sys.argv[1], "rb"))
+assert pdf._can_fork(), "a fresh process must be able to fork"
+pdf.MIN_PAGES_PER_WORKER = 1
+calls, seen = [], []
+if sys.argv[3] == "split":
+    pdf._chunks = lambda costs, n: calls.append(n) or [range(0, 2), range(2, len(costs))]
+    write_report(res, sys.argv[2], workers=2, progress=lambda i, n, t: seen.append((i, n, t)))
+    print(json.dumps({"calls": calls, "seen": seen}))
+else:
+    def boom(figs, pages, path, done):
+        raise RuntimeError("no ink")
+    pdf._draw_pages = boom
+    try:
+        write_report(res, sys.argv[2], workers=2)
+    except LabqcError as exc:
+        print(json.dumps({"error": str(exc)}))
+"""
+
+
+def _in_fresh_process(result, out, mode, tmp_path):
+    import json
+    import pickle
+    import sys
+    from pathlib import Path
+
+    blob = tmp_path / "result.pickle"
+    blob.write_bytes(pickle.dumps(result))
+    root = str(Path(__file__).resolve().parent.parent)
+    run = subprocess.run([sys.executable, "-c", _PARALLEL, str(blob), str(out), mode],
+                         capture_output=True, text=True, timeout=300, cwd=root)
+    assert run.returncode == 0, run.stderr[-3000:]
+    blob.unlink()
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def test_parallel_pages_equal_serial(lot_result, tmp_path):
     serial = write_report(lot_result, tmp_path / "s.pdf", workers=1)
-    monkeypatch.setattr(report_pdf, "MIN_PAGES_PER_WORKER", 1)
-    calls = []
-    monkeypatch.setattr(report_pdf, "_chunks",
-                        lambda costs, n: calls.append(n) or [range(0, 2), range(2, len(costs))])
-    par = write_report(lot_result, tmp_path / "p.pdf", workers=2,
-                       progress=lambda i, n, t: seen.append((i, n, t)))
-    assert calls == [2], "the pages were not split between 2 processes"
+    par = tmp_path / "p.pdf"
+    got = _in_fresh_process(lot_result, par, "split", tmp_path)
+    assert got["calls"] == [2], "the pages were not split between 2 processes"
+    seen = got["seen"]
     rs, rp = pypdf.PdfReader(str(serial)), pypdf.PdfReader(str(par))
     assert _texts(rs) == _texts(rp)
     n = len(rp.pages)
@@ -123,21 +160,28 @@ def test_parallel_pages_equal_serial(lot_result, tmp_path, monkeypatch):
         o.title for o in rs.outline if not isinstance(o, list)]
 
 
-def test_failing_worker_is_an_error(lot_result, tmp_path, monkeypatch):
-    if not report_pdf._can_fork():
-        pytest.skip("no fork start method, or this process runs threads")
-    monkeypatch.setattr(report_pdf, "MIN_PAGES_PER_WORKER", 1)
-
-    def boom(figs, pages, path, done):
-        raise RuntimeError("no ink")
-
-    monkeypatch.setattr(report_pdf, "_draw_pages", boom)
+def test_failing_worker_is_an_error(lot_result, tmp_path):
     target = tmp_path / "f.pdf"
-    with pytest.raises(LabqcError, match="failed in a worker process: RuntimeError: no ink"):
-        write_report(lot_result, target, workers=2)
+    got = _in_fresh_process(lot_result, target, "boom", tmp_path)
+    assert "failed in a worker process: RuntimeError: no ink" in got.get("error", ""), got
     assert not target.exists() and list(tmp_path.iterdir()) == []
     with pytest.raises(LabqcError, match="report workers = 0"):
         write_report(lot_result, target, workers=0)
+
+
+def test_no_fork_while_threads_run():
+    """The reason for the fresh processes above: with another thread running, the report
+    draws in this process (forking a process with threads can deadlock)."""
+    import threading
+
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait, daemon=True)
+    t.start()
+    try:
+        assert not report_pdf._can_fork()
+    finally:
+        stop.set()
+        t.join()
 
 
 def test_chunks_are_contiguous_and_balanced():
@@ -164,3 +208,26 @@ def test_run_qc_shows_report_progress_and_times_it(tmp_path):
     n = len(pypdf.PdfReader(res.outputs["pdf"]).pages)
     assert rep == [(i, n) for i in range(1, n + 1)], seen
     assert res.provenance["timing"]["report_s"] > 0
+
+
+def test_provenance_page_names_the_dask_cluster(lot_result):
+    from dataclasses import replace
+
+    from labqc.report import report_figures
+
+    cluster = {"scheduler": "tcp://10.0.0.5:8786", "scheduler_given": "10.0.0.5:8786",
+               "n_workers": 2, "workers": ["tcp://10.0.0.7:40111", "tcp://10.0.0.8:40222"],
+               "threads": 4}
+    res = replace(lot_result, provenance={**lot_result.provenance, "backend": "dask",
+                                          "workers": 2, "cluster": cluster})
+
+    def page_text(r, title):
+        fig = next(f for t, f in report_figures(r) if t == title)
+        return " ".join(t.get_text() for t in fig.texts)
+
+    prov = page_text(res, "Provenance")
+    assert "Dask scheduler" in prov and "tcp://10.0.0.5:8786 (given as 10.0.0.5:8786)" in prov
+    assert "2 (4 threads): tcp://10.0.0.7:40111, tcp://10.0.0.8:40222" in prov
+    assert "scheduler tcp://10.0.0.5:8786" in page_text(res, "Lot QC report")
+    local = page_text(lot_result, "Provenance")
+    assert "Dask" not in local and "evaluated on" in local

@@ -170,7 +170,9 @@ def _cover(doc: Document, r: LotResult) -> None:
                      f"{sw.get('matplotlib', '?')}"),
         ("master curves", lib),
         ("QC run", f"{t.get('total_s', math.nan):.1f} s on {prov.get('backend', '?')} "
-                   f"({prov.get('workers', '?')} worker(s))"),
+                   f"({prov.get('workers', '?')} worker(s))"
+                   + (f", scheduler {cl['scheduler']}" if (cl := prov.get("cluster") or {})
+                      .get("scheduler") else "")),
     ], size=8.5)
     doc.space(0.2)
     doc.ensure(0.8)
@@ -451,16 +453,20 @@ def _master_curve_page(doc: Document, r: LotResult) -> None:
             lab = f"{s.id}: {shape_key} = {shape:.4g}" if shape_key else s.id
             ax_u.semilogx(x, resp["Pi_u"], color=col, lw=1.2, label=lab)
             ax_r.semilogx(x, resp["Pi_rest"], color=col, lw=1.2, label=lab)
-            for p in idn.pi_impacts:
-                x0 = p["Pi_tau_theta"]
-                ax_u.plot(x0, p["Pi_u"], "o", color=col, ms=6, mfc="none")
-                ax_r.plot(x0, p["Pi_rest"], "o", color=col, ms=6, mfc="none")
-                c = p.get("corrections") or {}
-                if c.get("u_max") or c.get("v_final"):
-                    ax_u.plot(x0, p["Pi_u"] - c.get("u_max", 0.0) / p["u_el"], "o", color=col,
-                              ms=3.5)
-                    ax_r.plot(x0, p["Pi_rest"] - c.get("v_final", 0.0) / p["V"], "o",
-                              color=col, ms=3.5)
+            # the specimen's impacts: one marker line per kind (as many points, few artists)
+            pts = [(p["Pi_tau_theta"], p["Pi_u"], p["Pi_rest"], p.get("corrections") or {},
+                    p) for p in idn.pi_impacts]
+            if pts:
+                x0 = [q[0] for q in pts]
+                ax_u.plot(x0, [q[1] for q in pts], "o", color=col, ms=6, mfc="none")
+                ax_r.plot(x0, [q[2] for q in pts], "o", color=col, ms=6, mfc="none")
+            corr = [q for q in pts if q[3].get("u_max") or q[3].get("v_final")]
+            if corr:
+                xc = [q[0] for q in corr]
+                ax_u.plot(xc, [q[1] - q[3].get("u_max", 0.0) / q[4]["u_el"] for q in corr],
+                          "o", color=col, ms=3.5)
+                ax_r.plot(xc, [q[2] - q[3].get("v_final", 0.0) / q[4]["V"] for q in corr],
+                          "o", color=col, ms=3.5)
         ax_u.set_ylabel("Π_u = u_ve / u_el", fontsize=9)
         ax_r.set_ylabel("Π_rest = v_final / V", fontsize=9)
         for ax, loc in ((ax_u, "upper right"), (ax_r, "upper center")):
@@ -607,6 +613,7 @@ def _provenance_page(doc: Document, r: LotResult) -> None:
         ("software", ", ".join(f"{k} {v}" for k, v in sw.items())),
         ("spec", f"{r.spec.source}"),
         ("spec SHA-256", r.spec.sha256),
+        *_cluster_rows(prov),
     ], size=8)
     for rig in prov.get("rigs", []):
         doc.key_values([("rig file", f"{rig['source']} ({len(rig['files'])} trace(s))"),
@@ -619,6 +626,24 @@ def _provenance_page(doc: Document, r: LotResult) -> None:
     rows = [[i.file, f"{i.size:,}", i.status, i.sha256] for i in r.impacts]
     doc.table(["file", "bytes", "status", "SHA-256"], rows, [1.1, 0.65, 0.75, 4.47], size=8,
               family="monospace")
+
+
+def _cluster_rows(prov: dict) -> list[tuple[str, str]]:
+    """Where the lot was evaluated: the backend and, for a Dask run, the scheduler and the
+    workers that were connected when the lot ran."""
+    n = prov.get("workers", "?")
+    rows = [("evaluated on", f"{prov.get('backend', '?')}, {n} worker(s)")]
+    cl = prov.get("cluster") or {}
+    if cl.get("scheduler"):
+        given = cl.get("scheduler_given")
+        rows.append(("Dask scheduler", str(cl["scheduler"]) + (
+            f" (given as {given})" if given and given != cl["scheduler"] else "")))
+        workers = list(cl.get("workers") or [])
+        threads = cl.get("threads")
+        rows.append(("Dask workers", f"{len(workers)}"
+                     + (f" ({threads} threads)" if threads else "")
+                     + (": " + ", ".join(map(str, workers)) if workers else "")))
+    return rows
 
 
 # ------------------------------------------------------------------------------ document

@@ -115,6 +115,19 @@ def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover -
         os._exit(0)
 
 
+def _preload() -> None:
+    """Import here, once, what every drawing process would otherwise import for itself after
+    the fork (matplotlib's figure and PDF backend, the glyph measuring, fontTools' subsetter:
+    about 0.4 s each in a fresh ``labqc qc``)."""
+    import matplotlib.backends.backend_pdf  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    from fontTools import subset  # noqa: F401
+
+    from labqc.report.layout import text_width
+
+    text_width("0", 9)  # loads the font once
+
+
 def _can_fork() -> bool:
     import multiprocessing as mp
 
@@ -137,6 +150,7 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
+    _preload()
     ctx = mp.get_context("fork")
     chunks = _chunks(costs, workers)
     parts = [folder / f"pages-{r.start:04d}.pdf" for r in chunks]
