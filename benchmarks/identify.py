@@ -24,6 +24,8 @@ D. LOG with lam in [10, 50] and E0 in [10, 60] MPa (the thesis' Sylomer regime),
 Timing: medians of warm repeats of the library identification (half-space and the 100 mm
 bonded specimen with the layer tables), of the refinement per impact (half-space MDR), and of
 the refinement with the FE model (100 mm specimen, traces from the FE model).
+``--library-timing``: only the library identification, all five models (MX, SLS, PL, SRKV,
+LOG), wall and CPU medians of ``--repeats`` (default 20).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from labqc.identify import (  # noqa: E402
     identify_library,
     refine,
 )
-from labqc.materials import SRKV, LogCreep  # noqa: E402
+from labqc.materials import SLS, SRKV, LogCreep, Maxwell, PowerLaw  # noqa: E402
 from labqc.solvers import simulate  # noqa: E402
 from labqc.solvers.hertz import hertz_scales  # noqa: E402
 
@@ -91,6 +93,9 @@ def random_material(model, rng, lam_range=(0.5, 5.0), E_range=(6.0, 7.0)):
 def aux(mat, rng=None, rel=0.01):
     if mat.name == "SRKV":
         v = mat.Y_ref
+        name = "Y_eq"
+    elif mat.name == "SLS":  # the relaxation plateau (1 - alpha) E0
+        v = (1.0 - mat.params["alpha"]) * mat.params["E0"]
         name = "Y_eq"
     else:
         v = mat.lam / mat.E0
@@ -185,30 +190,57 @@ def summarise(model, scenario, rows):
     return lines
 
 
-def timing(setup_hs, setup_fe, repeats, quick):
+#: library timing cases: model, material, V [m/s], auxiliary data (PL and MX: none; PL's
+#: three features then leave one combination weakly determined, a curved chi2 valley)
+LIBRARY_CASES = {
+    "SRKV": (lambda: SRKV(E_inf=165e3, gamma=0.97, tau=0.76), 0.285, True),
+    "LOG": (lambda: LogCreep(E0=3e6, lam=2.0, tau=5e-3), 0.4, True),
+    "PL": (lambda: PowerLaw(E0=3e5, beta=0.4, tau=0.05), 0.3, False),
+    "MX": (lambda: Maxwell(E=2e6, tau=0.03), 0.3, False),
+    "SLS": (lambda: SLS(E0=1e6, alpha=0.6, tau=0.02), 0.3, True),
+}
+
+
+def library_timing(setup_hs, setup_fe, repeats, models=("SRKV", "LOG")):
+    """``identify_library`` on exact features (solver at tol 1e-4; FE on the block) with the
+    layer tables or the half-space tables: warm medians of wall and CPU time
+    (``time.process_time``) over ``repeats`` runs, the look-up batches of the polish and
+    the load average around each case (other jobs on the machine inflate CPU times too)."""
+    import os
+
     out = []
-    cases = [("SRKV", SRKV(E_inf=165e3, gamma=0.97, tau=0.76), 0.285),
-             ("LOG", LogCreep(E0=3e6, lam=2.0, tau=5e-3), 0.4)]
-    for model, mat, V in cases:
+    for model in models:
+        make, V, with_aux = LIBRARY_CASES[model]
+        mat = make()
         for label, setup in (("half-space", setup_hs), ("100 mm bonded (layer tables)",
                                                          setup_fe)):
             r = simulate(mat, setup.impactor(V), setup.specimen(), tol=1e-4)
             imp = ImpactData(V=V, u_max=r.u_max, t_u=r.t_u, v_final=r.v_final,
                              uncertainty={"u_max": 1.3e-6, "t_u": 9e-5, "v_final": 1.5e-4},
                              friction_decel=FRICTION / 6.28)
-            pri = aux(mat)
+            pri = aux(mat) if with_aux else []
             identify_library(imp, model, setup, priors=pri)  # warm
-            ts = []
+            load0 = os.getloadavg()[0]
+            ts, cpu = [], []
             for _ in range(repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 idn = identify_library(imp, model, setup, priors=pri)
                 ts.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
             e, _ = errors(idn, mat)
             out.append({"method": "library", "model": model, "specimen": label,
                         "tol": "tables", "time": statistics.median(ts),
+                        "cpu": statistics.median(cpu),
                         "err": max(abs(v) for v in e.values()),
+                        "batches": idn.provenance["curve_calls_polish"],
+                        "load": (load0, os.getloadavg()[0]),
                         "sims": f"{2 * idn.provenance['corrections']['evaluations']} "
                                 "(friction correction)"})
+    return out
+
+
+def timing(setup_hs, setup_fe, repeats, quick):
+    out = library_timing(setup_hs, setup_fe, repeats)
     out += refine_timing(setup_hs, setup_fe, max(3, repeats // 5))
     return out
 
@@ -220,8 +252,6 @@ REFINE_MODES = (("adaptive (before)", dict(smooth=False, tol=1e-4, diff_step=1e-
 
 def refine_timing(setup_hs, setup_fe, repeats):
     """Refinement per impact, both modes alternately on the same traces (warm medians)."""
-    from labqc.materials import PowerLaw
-
     out = []
     cases = [("SRKV", SRKV(E_inf=165e3, gamma=0.97, tau=0.76), 0.285),
              ("LOG", LogCreep(E0=3e6, lam=2.0, tau=5e-3), 0.4),
@@ -255,6 +285,12 @@ def refine_timing(setup_hs, setup_fe, repeats):
     return out
 
 
+def _table(head, rows, fmt):
+    """Print a timing table: machine, ``head`` lines, one formatted line per row."""
+    lines = [f"Machine: {machine()}", ""] + head + [fmt(r) for r in rows]
+    print("\n".join(lines))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=12, help="random materials per model and scenario")
@@ -264,23 +300,32 @@ def main():
     ap.add_argument("--only", default=None, help="e.g. SRKV:C (one model and scenario)")
     ap.add_argument("--refine-timing", action="store_true",
                     help="only the refinement timing, both solver modes (issue 15)")
+    ap.add_argument("--library-timing", action="store_true",
+                    help="only the library identification timing, all five models (wall "
+                         "and CPU medians of --repeats)")
     ap.add_argument("--adaptive", action="store_true",
                     help="round trips with the refinement before issue 15 (adaptive solver)")
     a = ap.parse_args()
     if a.adaptive:
         REFINE_SETTINGS.update(REFINE_MODES[0][1])
+    setup_hs = RigSetup(friction_force=FRICTION)
+    setup_fe = RigSetup(friction_force=FRICTION, thickness=0.1, radius=0.4)
+    if a.library_timing:
+        _table([f"Median of {a.repeats} warm runs.", "",
+                "| model | specimen | wall | CPU | look-up batches | largest error | "
+                "load average |", "|---|---|---|---|---|---|---|"],
+               library_timing(setup_hs, setup_fe, a.repeats, tuple(LIBRARY_CASES)),
+               lambda r: (f"| {r['model']} | {r['specimen']} | {1e3 * r['time']:.1f} ms | "
+                          f"{1e3 * r['cpu']:.1f} ms | {r['batches']} | {r['err']:.2g} | "
+                          f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |"))
+        return
     if a.refine_timing:
-        setup_hs = RigSetup(friction_force=FRICTION)
-        setup_fe = RigSetup(friction_force=FRICTION, thickness=0.1, radius=0.4)
-        lines = [f"Machine: {machine()}", "",
-                 "| method | model | specimen | tol | wall | CPU | largest error | largest z | "
-                 "simulations |", "|---|---|---|---|---|---|---|---|---|"]
-        for r in refine_timing(setup_hs, setup_fe, a.repeats):
-            lines.append(f"| {r['method']} | {r['model']} | {r['specimen']} | {r['tol']} | "
-                         f"{r['time']:.2f} s | {r['cpu']:.2f} s | {r['err']:.2g} | "
-                         f"{r['z']:.2f} | {r['sims']} |")
-            print(lines[-1], flush=True)
-        print("\n".join(lines))
+        _table(["| method | model | specimen | tol | wall | CPU | largest error | largest z | "
+                "simulations |", "|---|---|---|---|---|---|---|---|---|"],
+               refine_timing(setup_hs, setup_fe, a.repeats),
+               lambda r: (f"| {r['method']} | {r['model']} | {r['specimen']} | {r['tol']} | "
+                          f"{r['time']:.2f} s | {r['cpu']:.2f} s | {r['err']:.2g} | "
+                          f"{r['z']:.2f} | {r['sims']} |"))
         return
     n = 4 if a.quick else a.n
     from labqc.library import load_library
@@ -289,8 +334,6 @@ def main():
     lines = ["# Identification benchmark", "", f"Machine: {machine()}", "",
              f"Library: {lib.path} (grid {lib.provenance.get('grid_name')}, built "
              f"{lib.provenance.get('created_utc')})", ""]
-    setup_hs = RigSetup(friction_force=FRICTION)
-    setup_fe = RigSetup(friction_force=FRICTION, thickness=0.1, radius=0.4)
     rng = np.random.default_rng(20261212)
     lines += ["## Round trips", "",
               "Errors: gamma absolute, the others relative. `cov` = fraction of cases whose "

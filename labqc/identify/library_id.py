@@ -99,6 +99,12 @@ class LibrarySettings:
     scan_screen, scan_screen_factor : float
         Scan minima with a misfit above best + max(scan_screen, scan_screen_factor × best)
         are rejected without polishing.
+    polish_order : int
+        2 (default): the polish's Levenberg-Marquardt steps minimise a quadratic model of
+        the residuals (:func:`~labqc.identify.lm.levenberg_marquardt_many`), which follows
+        a curved valley of weakly determined parameters (PL) in a few steps; 1: the linear
+        steps of labqc before (the same minimum, several times more look-ups on such a
+        valley; kept to reproduce earlier results).
     """
 
     features: tuple[str, ...] = DEFAULT_FEATURES
@@ -114,6 +120,7 @@ class LibrarySettings:
     range_slack: float = 1e-4
     scan_screen: float = 1e3
     scan_screen_factor: float = 30.0
+    polish_order: int = 2
 
     def __post_init__(self):
         feats = tuple(self.features)
@@ -128,6 +135,9 @@ class LibrarySettings:
             raise LabqcError("scan_per_decade and max_candidates must be >= 1")
         if self.contradiction_sigma <= 0 or self.keep_delta_chi2 < 0:
             raise LabqcError("contradiction_sigma must be > 0 and keep_delta_chi2 >= 0")
+        if self.polish_order not in (1, 2):
+            raise LabqcError(f"polish_order must be 1 (linear steps) or 2 (quadratic model), "
+                             f"got {self.polish_order!r}")
 
 
 def _fmt(v: float) -> str:
@@ -175,6 +185,7 @@ class _Problem:
         self.sigma = np.sqrt(self.sig_meas ** 2 + (self.model_error * self.meas) ** 2)
         self.n_eval = 0
         self.n_polish_calls = 0
+        self.second_order = True  # the polish's LM steps (LibrarySettings.polish_order)
         self._err_keys = tuple(dict.fromkeys(_MAP[f][0] for f in self.features))
         self._memo: dict[tuple, dict] = {}
 
@@ -229,20 +240,21 @@ class _Problem:
             lp = np.log10(P)
             excess = (np.maximum(math.log10(lo) - lp, 0.0)
                       + np.maximum(lp - math.log10(hi), 0.0))
-            Pc = np.clip(P, lo, hi)
+            Pc = np.minimum(np.maximum(P, lo), hi)  # np.clip, without its overhead
         u_el = self.scales1["u_el"][None, :] * fac
         if self.layered:
             chi = np.sqrt(self.setup.R * u_el) / self.setup.thickness
             c_lo, c_hi = self.ranges["chi"]
             excess = excess + np.maximum(chi - c_hi, 0.0)
-            chic = np.clip(chi, c_lo, c_hi)
+            chic = np.minimum(np.maximum(chi, c_lo), c_hi)
         else:
             chi = np.zeros_like(P)
             chic = chi
         shape = None
         if s is not None:
             s_lo, s_hi = self.ranges["shape"]
-            shape = np.clip(np.repeat(s[:, None], n_i, axis=1), s_lo, s_hi).ravel()
+            shape = np.minimum(np.maximum(s, s_lo), s_hi)
+            shape = shape if n_i == 1 else np.repeat(shape, n_i)  # row-major (m, n_i)
         r = self.curves.responses(self.spec.name, shape, Pc.ravel(), chic.ravel(), self.nu,
                                   self.base, self.layered,
                                   errors=self._err_keys if full else (), with_status=full,
@@ -446,7 +458,8 @@ def _polish(pb: _Problem, q0: np.ndarray, set_sigma: bool = True,
     lo, hi = _bounds(pb, q0)
     if set_sigma:
         pb.set_sigma(np.clip(q0, lo, hi))
-    q, _, calls = levenberg_marquardt(pb.rows, q0, lo, hi, max_iter=max_iter)
+    q, _, calls = levenberg_marquardt(pb.rows, q0, lo, hi, max_iter=max_iter,
+                                      second_order=pb.second_order)
     pb.n_polish_calls += calls
     return q
 
@@ -460,7 +473,8 @@ def _polish_many(pb: _Problem, q0s, max_iter: int = 50) -> list[np.ndarray]:
     bounds = [_bounds(pb, q) for q in q0s]
     pb.set_sigma(np.clip(q0s[0], *bounds[0]))
     out, calls = levenberg_marquardt_many(pb.rows, q0s, [b[0] for b in bounds],
-                                          [b[1] for b in bounds], max_iter=max_iter)
+                                          [b[1] for b in bounds], max_iter=max_iter,
+                                          second_order=pb.second_order)
     pb.n_polish_calls += calls
     return [q for q, _ in out]
 
@@ -652,6 +666,7 @@ def _check_prior(pb: _Problem, q, k: int, settings: LibrarySettings) -> dict:
                    pb.priors[:k] + pb.priors[k + 1:], pb.model_error)
     sub.corr = pb.corr
     sub.sigma = pb.sigma
+    sub.second_order = pb.second_order
     sub._memo = pb._memo  # predictions do not depend on the priors
     try:  # a few steps from the full solution suffice for this diagnostic
         qs = _polish(sub, q, set_sigma=False, max_iter=2)
@@ -746,6 +761,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
                          f"measurements ({len(feats)} features × {len(imps)} impact(s) + "
                          f"{len(priors)} auxiliary); add features, impacts or auxiliary data")
     pb = _Problem(spec, imps, setup, curves, feats, priors, settings.model_error)
+    pb.second_order = settings.polish_order == 2
     deep = max(imp.u_max / setup.R for imp in imps if math.isfinite(imp.u_max)) if any(
         math.isfinite(imp.u_max) for imp in imps) else 0.0
     if setup.shape == "paraboloid" and deep > 0.2:
