@@ -103,3 +103,22 @@ def test_late_first_departure_at_5khz_is_searched_back(slow_sls):
         assert abs(err) <= 4.0, err  # samples (before: +22)
         assert abs(k.u_max / truth["u_max"] - 1) <= 0.02, k.u_max / truth["u_max"]
         assert 3.0 <= k.provenance["onset_fit"]["p"] <= 4.5
+
+
+def test_exponent_trade_off_enters_the_onset_uncertainty():
+    """A deep, soft Maxwell impact (u_max/R = 0.54) sampled at 5 kHz: the departure fit
+    takes p ~ 3.8 and the onset ~1 ms early (u_max +2-3 %); the fit statistics alone said
+    0.7 % (4.6 sigma). Holding p at the instantaneous-elastic 3.5 moves t0 back; that
+    change, as a rectangular uncertainty, covers the error."""
+    r = simulate(material("MX", E=246592.5, tau=0.910406),
+                 Impactor(R=R, M=M, V=0.386342, friction=FRICTION, shape="sphere"), tol=1e-5)
+    ch = ContactHistory.from_result(r)
+    zs = []
+    for seed in (18772459, 5, 6):
+        tr, truth = synthetic_trace(ch, 0.386342, FRICTION / M, fs=5000.0, noise=2e-6,
+                                    seed=seed)
+        k = analyse_impact(tr, RigParams(M=M, R=R, friction_force=FRICTION,
+                                         surface_position=None, profile="sphere"))
+        zs.append((k.u_max - truth["u_max"]) / k.uncertainty["u_max"])
+        assert abs(k.u_max / truth["u_max"] - 1) <= 0.04  # accuracy as before
+    assert np.max(np.abs(zs)) <= 2.5, zs

@@ -119,6 +119,9 @@ class AnalysisLimits:
         Without a surface reference the onset is fitted again over this fraction of the
         loading the main fit uses; the change of t0 enters its uncertainty (the model
         error of the power-law departure, which the fit statistics do not see).
+    onset_elastic_p : float
+        ... and again with the exponent held at this value (the instantaneous-elastic
+        Hertz departure s^3.5); that change of t0 enters too (p and t0 trade off).
     separation_model_error : float
         Model error of the separation fit (synthetic viscoelastic traces) [samples] ...
     separation_model_error_rel : float
@@ -207,6 +210,7 @@ class AnalysisLimits:
     onset_warn_samples: float = 0.5
     onset_p_bounds: tuple[float, float] = (2.5, 5.0)
     onset_sensitivity_fraction: float = 0.85
+    onset_elastic_p: float = 3.5
     onset_model_error_rel: float = 0.002
     separation_model_error: float = 1.0
     separation_model_error_rel: float = 0.005

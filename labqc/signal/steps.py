@@ -635,10 +635,10 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
     sel = ap.i_start + np.flatnonzero(ok[ap.i_start: i_win + 1])
     search = _onset_search(t, x, pre, i_on_r, i_win, ap.i_start, p.dt, lim)
 
-    def departure(idx):
+    def departure(idx, p_bounds=lim.onset_p_bounds):
         return fit_departure(t[idx], x[idx], float(t[i_on_r]), 1, t_ref=float(t[i_on_r]),
                              acceleration=ap.accel_prior, n_terms=lim.onset_terms,
-                             p_bounds=lim.onset_p_bounds, search=search)
+                             p_bounds=p_bounds, search=search)
 
     try:
         dep_on = departure(sel)
@@ -688,8 +688,23 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
                 sens = math.sqrt(max(excess, 0.0))
             except LabqcError:
                 sens = 0.0
+        # ... and the change of t0 when the exponent is held at the instantaneous-elastic
+        # value: p and t0 trade off (a deep, soft contact sampled fast fitted p ~ 3.8 with
+        # t0 1 ms early, u_max +3 % at 0.7 % stated); a law that creeps at once (SRKV with
+        # gamma -> 1) really departs from p = 3.5, and then this term is conservative
+        sens_p = 0.0
+        if abs(dep_on.p - lim.onset_elastic_p) > 0.02:
+            try:
+                el = departure(sel, (lim.onset_elastic_p - 0.01, lim.onset_elastic_p + 0.01))
+                excess = ((el.t_dep - t0) ** 2
+                          - max(dep_on.t_dep_std ** 2 - el.t_dep_std ** 2, 0.0))
+                # the exponent lies between the two: t0 rectangular between them (std
+                # half-width / sqrt(3))
+                sens_p = math.sqrt(max(excess, 0.0)) / (2.0 * math.sqrt(3.0))
+            except LabqcError:
+                sens_p = 0.0
         t0_std = math.sqrt(dep_on.t_dep_std ** 2 + (lim.onset_model_error * dt) ** 2
-                           + sens ** 2)
+                           + sens ** 2 + sens_p ** 2)
         x_s = float(pre.position(t0))
         method = "departure fit"
         if t0_std > lim.onset_warn_samples * dt:
