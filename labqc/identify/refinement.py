@@ -249,9 +249,17 @@ class _Impact:
         # local parameters: onset shift [samples], V [m/s], rail deceleration d [m/s²]
         # (approach, contact and rebound: one constant friction force, thesis §4.1.3), and
         # without a calibrated surface its shift [µm]
+        # the onset may move 5 samples, or 4 of the analysis' onset uncertainties (from
+        # u_max's, which holds V times it without a surface reference): a bound inside the
+        # analysis' own error left a 5 kHz refinement 45 sigma off at the bound
+        span = 5.0
+        su = float((kin.uncertainty or {}).get("u_max", math.nan))
+        if self.fit_surface and math.isfinite(su):
+            span = min(max(span, 4.0 * su / (max(self.V, 1e-9) * self.dt)),
+                       max(5.0, 0.25 * self.n_contact))
         self.local0 = [0.0, self.V, self.d] + ([0.0] if self.fit_surface else [])
-        self.local_lo = [-5.0, 0.5 * self.V, 0.0] + ([-2000.0] if self.fit_surface else [])
-        self.local_hi = [5.0, 2.0 * self.V, max(1.0, 10 * self.d)] + (
+        self.local_lo = [-span, 0.5 * self.V, 0.0] + ([-2000.0] if self.fit_surface else [])
+        self.local_hi = [span, 2.0 * self.V, max(1.0, 10 * self.d)] + (
             [2000.0] if self.fit_surface else [])
         self.n_res = self.t.size + (0 if self.vel is None else self.vel[0].size)
         self.corr = None
