@@ -60,12 +60,41 @@ def overlapping_texts(fig, tol_px: float = TOL_PX) -> list[tuple[str, str, float
     return [(texts[a], texts[c], float(ox[a, c]), float(oy[a, c])) for a, c in zip(i, j)]
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["demo", "defect"])
+def _history(first: dict, n: int, seed: int = 7) -> list[dict]:
+    """``n`` earlier register lots of the demo product: 3 specimen values per quantity
+    scattered like the demo lot's, u_max moved up by 1.5 SD in the last 4 (rules broken)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        vals = {}
+        for q, v in first["values"].items():
+            v = np.asarray(v, float)
+            m, s = v.mean(), max(v.std(ddof=1), 1e-3 * abs(v.mean()))
+            vals[q] = [float(x) for x in rng.normal(m + (1.5 * s if k >= n - 4 and q == "u_max"
+                                                        else 0.0), s, 3)]
+        out.append({**first, "lot": f"2026-{101 + k}", "values": vals, "traces": []})
+    return out
+
+
+@pytest.fixture(scope="module", params=["demo", "defect", "register"])
 def demo_pages(request, tmp_path_factory):
-    d = run_demo(tmp_path_factory.mktemp("ovl"), defect=request.param, workers=1)
-    if request.param:
+    """The demo report, the defect demo report, and the demo lot's report against a register
+    of 24 earlier lots (control charts with a frozen baseline, rotated lot labels)."""
+    from labqc.qc import read_register, run_qc
+    from labqc.qc.register import write_register
+
+    root = tmp_path_factory.mktemp("ovl")
+    d = run_demo(root, defect=request.param == "defect", workers=1)
+    if request.param == "defect":
         assert d.qc.verdict == "fail", d.qc.reasons
-    return report_figures(d.qc)
+    if request.param != "register":
+        return report_figures(d.qc)
+    reg = root / "history.jsonl"
+    write_register(reg, _history(read_register(d.qc.register)[0], 24), {})
+    res = run_qc(d.lot, d.qc.spec, rig=d.rig, out=root / "h.pdf", register=reg, pdf=False,
+                 workers=1)
+    assert {c["status"] for c in res.control.values()} == {"frozen"}
+    return report_figures(res)
 
 
 def test_no_text_overlaps_on_any_page(demo_pages):

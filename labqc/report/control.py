@@ -65,10 +65,13 @@ def control_pages(doc: Document, r: LotResult) -> None:
     if none:
         doc.text("No limits for " + ", ".join(_LABEL.get(q, q) for q in none) + ": "
                  + r.control[none[0]]["message"], size=8.5)
-    for k, (q, c) in enumerate(charted):
-        if k and k % 2 == 0:
-            doc.new_page(None)
+    for q, c in charted:
         _chart(doc, r, q, c, model)
+
+
+#: Smallest height [in] of a chart's two plots; room [in] for its heading (up to two lines),
+#: sigma line, the space above the plots and the rules line(s) under them.
+_MIN_H, _CHART_TEXT_IN = 2.2, 1.25
 
 
 def _scale(unit: str) -> tuple[float, str]:
@@ -112,13 +115,23 @@ def _chart(doc: Document, r: LotResult, q: str, c: dict, model: str | None) -> N
     sig = ch.sigma
     kind = "Xbar-R" if ch.kind == "xbar-r" else "X-mR"
     where = c.get("message", "") if status == "frozen" else STATUS_WORDS[status]
+    step = max(1, math.ceil(len(ch.labels) / 12))
+    rotate = len(ch.labels) > 6
+    shown = [lab for k, lab in enumerate(ch.labels) if k % step == 0]
+    bottom = _below_axes(shown, rotate)
+    # a chart with its heading, sigma line and rules line stays on one page; a page holds
+    # two charts, each at least _MIN_H tall
+    over = _CHART_TEXT_IN + bottom
+    if doc.remaining() < _MIN_H + over:
+        doc.new_page(None)
+    n = 2 if doc.remaining() >= 2 * (_MIN_H + over) else 1
+    h = min(3.3, (doc.remaining() - n * over) / n)
     doc.heading(f"{_LABEL.get(q, q)}{_unit_txt(du)}: {kind} chart, {len(ch.labels)} lots; "
                 f"{where}", size=10)
     doc.text(f"sigma = {'n/a' if not math.isfinite(sig) else _fmt(sig * f, 3)}"
              f"{'' if du == '–' else ' ' + du}; {_cap_txt(cap)}", size=8.5,
              color=COLORS["fail"] if status == "provisional" else "k")
-    h = min(3.3, max(doc.remaining() - 1.0, 2.6))
-    ax_x, ax_r = doc.axes(h, n=2, gap=0.25, sharex=True, right=0.95)
+    ax_x, ax_r = doc.axes(h, n=2, gap=0.25, sharex=True, right=0.95, bottom=bottom)
     i = np.arange(len(ch.labels))
     cur = [k for k, lab in enumerate(ch.labels) if lab == r.lot_id]
     base = (c.get("baseline") or {}).get("lots") or []
@@ -168,9 +181,8 @@ def _chart(doc: Document, r: LotResult, q: str, c: dict, model: str | None) -> N
     ax_r.set_ylabel(("R" if ch.kind == "xbar-r" else "mR") + _unit_txt(du), fontsize=9)
     ax_x.tick_params(labelbottom=False)
     ax_r.set_xticks(i)
-    step = max(1, math.ceil(len(i) / 12))
     ax_r.set_xticklabels([lab if k % step == 0 else "" for k, lab in enumerate(ch.labels)],
-                         fontsize=8, rotation=30 if len(i) > 6 else 0, ha="right" if len(i) > 6
+                         fontsize=8, rotation=30 if rotate else 0, ha="right" if rotate
                          else "center")
     ax_r.set_xlabel("lot", fontsize=9)
     ax_r.set_xlim(-0.7, len(i) - 0.3)
@@ -180,6 +192,17 @@ def _chart(doc: Document, r: LotResult, q: str, c: dict, model: str | None) -> N
                  color=COLORS["fail"])
     else:
         doc.text("No run rule broken.", size=8)
+
+
+def _below_axes(labels: list[str], rotate: bool) -> float:
+    """Room [in] under a chart for its lot labels (8 pt, turned 30° when ``rotate``) and the
+    axis label "lot" (9 pt): tick and label pads as matplotlib's defaults, 0.08 in to spare."""
+    from labqc.report.layout import text_width
+
+    w = max((text_width(s, 8) for s in labels), default=0.0)
+    line8, line9 = 8 * 1.17 / 72, 9 * 1.17 / 72  # line heights of DejaVu Sans
+    tick_labels = w * 0.5 + line8 * 0.866 if rotate else line8
+    return max(0.45, (3.5 + 3.5 + 4.0) / 72 + tick_labels + line9 + 0.08)
 
 
 def _view(ax, arrays, bottom: float | None = None) -> tuple[float, float]:

@@ -161,9 +161,14 @@ class Document:
         return s[:k] + "…"
 
     def heading(self, s: str, size: float = 11) -> None:
-        self.ensure(0.6)
+        """A bold heading, wrapped to the page width (kept with what follows)."""
+        lines = self.wrap(s, self.width, size, weight="bold")
+        self.ensure(0.6 + size / 72.0 * 1.25 * (len(lines) - 1))
         self.cur.y += 0.12
-        self._put(_MARGIN_X, self.cur.y + size / 72.0, s, size=size, weight="bold")
+        for k, line in enumerate(lines):
+            if k:
+                self.cur.y += size / 72.0 * 1.25
+            self._put(_MARGIN_X, self.cur.y + size / 72.0, line, size=size, weight="bold")
         self.cur.y += size / 72.0 * 1.6
 
     def text(self, s: str, size: float = 9, indent: float = 0.0, color: str = "k",

@@ -667,16 +667,23 @@ def sections(r: LotResult) -> list[tuple[str, float, Any]]:
     """
     dec = {q: _decimals_of(r, q) for q in set(_quantities(r)) | set(SHOWN)}
     n_imp, n_spec = len(r.impacts), len(r.specimens)
+    # costs in units of the cover's (about 0.1 s of CPU), measured on the demo lot, a
+    # 300-trace lot and a 25-lot register (benchmarks/README.md, "Report")
+    ident = any(s.identification is not None for s in r.specimens)
+    charted = sum(1 for c in r.control.values() if c.get("status", "provisional") != "none")
     out: list[tuple[str, float, Any]] = [
         ("cover", 1.0, lambda doc: _cover(doc, r)),
-        ("rig", 1.0, lambda doc: _rig_page(doc, r)),
-        ("summary", 1.0 + n_imp / 40 + n_spec / 15, lambda doc: _summary_page(doc, r))]
+        ("rig", 1.3, lambda doc: _rig_page(doc, r)),
+        ("summary", 1.5 + n_imp / 12 + n_spec / 30, lambda doc: _summary_page(doc, r))]
     for s in r.specimens:
-        out.append((f"specimen {s.id}", 1.6, lambda doc, s=s: specimen_page(doc, r, s, dec)))
-    out += [("master curves", 1.5, lambda doc: _master_curve_page(doc, r)),
-            ("parameters", 1.0 + 3 * n_spec / 45, lambda doc: _parameter_page(doc, r)),
-            ("control charts", 1.0 + len(r.control) / 2, lambda doc: _control_pages(doc, r)),
-            ("provenance", 1.0 + n_imp / 45, lambda doc: _provenance_page(doc, r))]
+        out.append((f"specimen {s.id}", 2.7, lambda doc, s=s: specimen_page(doc, r, s, dec)))
+    out += [("master curves", 1.5 + n_spec / 9 if ident else 0.1,
+             lambda doc: _master_curve_page(doc, r)),
+            ("parameters", 1.2 + n_spec / 3 if r.spec.identification else 0.1,
+             lambda doc: _parameter_page(doc, r)),
+            ("control charts", (0.5 + 1.4 * charted) if r.control else 0.1,
+             lambda doc: _control_pages(doc, r)),
+            ("provenance", 0.6 + n_imp / 20, lambda doc: _provenance_page(doc, r))]
     return out
 
 

@@ -27,8 +27,9 @@ __all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_
 
 #: matplotlib settings of the PDF: TrueType fonts embedded (subsets), no Type 3 fonts.
 RC = {"pdf.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
-#: A worker process is started only for at least this many pages (a process and its own
-#: font subsets cost about as much as drawing 4-6 pages).
+#: A worker process is started only for at least this much work, in the units of
+#: :func:`labqc.report.pages.sections`' costs (a cover page, about 0.1 s of CPU): a process
+#: with its own font subsets costs about as much as drawing 2-3 pages.
 MIN_PAGES_PER_WORKER = 6
 
 
@@ -214,9 +215,9 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
     path : path
         The ``.pdf`` file.
     workers : int, optional
-        Processes drawing pages (default: the machine's CPUs, at most 4). One process is
-        used for fewer than :data:`MIN_PAGES_PER_WORKER` pages per worker, or when this
-        process runs other threads (e.g. a Dask client).
+        Processes drawing pages (default: the machine's CPUs, at most 4). Fewer are used
+        when each would get less than :data:`MIN_PAGES_PER_WORKER` cover pages' worth of
+        drawing, and one when this process runs other threads (e.g. a Dask client).
     progress : callable, optional
         ``progress(i, n, title)`` after each page drawn (``i`` of ``n``).
 
