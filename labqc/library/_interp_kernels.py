@@ -174,11 +174,21 @@ def _weights(c, S, j, q, w):
     w[j + 1] += -2.0 * t3 + 3.0 * t2
 
 
+#: longest axis whose validity patterns are cached (2**n entries); longer axes contract
+#: each response separately where nodes are missing
+_MAX_CACHED_AXIS = 12
+
+
 @njit(cache=True)
-def _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f):
+def _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f, Sr, done):
     """Weights w (n) of the spline through the run of valid nodes (bit k of ``mask``) around
     interval j, at q: the spline is linear in the node values, so w_k is its value for the
-    unit vector e_k. Returns False (no value) if node j or j+1 is invalid."""
+    unit vector e_k. Returns False (no value) if node j or j+1 is invalid.
+
+    The run's slope matrix (slopes = Sr[lo, hi] @ f, as :func:`_slope_matrix` for the run)
+    is computed once per run [lo, hi] and kept in ``Sr`` (n, n, n, n) where ``done[lo,
+    hi]`` is set (a kernel call passes the same arrays for every query); then the weights
+    cost what :func:`_weights` costs."""
     n = c.size
     if not ((mask >> j) & 1 and (mask >> (j + 1)) & 1):
         return False
@@ -188,26 +198,42 @@ def _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f):
     hi = j + 1
     while hi < n - 1 and (mask >> (hi + 1)) & 1:
         hi += 1
+    if not done[lo, hi]:
+        for k in range(n):
+            f[k] = 0.0
+        for k in range(lo, hi + 1):
+            f[k] = 1.0
+            _spline_slopes(c, f, lo, hi, s, sub, diag, sup, rhs)
+            for i in range(lo, hi + 1):
+                Sr[lo, hi, i, k] = s[i]
+            f[k] = 0.0
+        done[lo, hi] = True
     h = c[j + 1] - c[j]
     t = (q - c[j]) / h
+    t2 = t * t
+    t3 = t2 * t
+    a10 = h * (t3 - 2.0 * t2 + t)
+    a11 = h * (t3 - t2)
     for k in range(n):
         w[k] = 0.0
-        f[k] = 0.0
     for k in range(lo, hi + 1):
-        f[k] = 1.0
-        _spline_slopes(c, f, lo, hi, s, sub, diag, sup, rhs)
-        w[k] = _hermite(t, h, f[j], f[j + 1], s[j], s[j + 1])
-        f[k] = 0.0
+        w[k] = a10 * Sr[lo, hi, j, k] + a11 * Sr[lo, hi, j + 1, k]
+    w[j] += 2.0 * t3 - 3.0 * t2 + 1.0
+    w[j + 1] += -2.0 * t3 + 3.0 * t2
     return True
 
 
-#: longest axis whose validity patterns are cached (2**n entries); longer axes contract
-#: each response separately where nodes are missing
-_MAX_CACHED_AXIS = 12
+@njit(cache=True)
+def _run_cache(n):
+    """Empty cache of run slope matrices for an axis of n nodes (see :func:`_run_weights`;
+    one node per axis of more than ``_MAX_CACHED_AXIS`` nodes, which do not use it)."""
+    m = n if n <= _MAX_CACHED_AXIS else 1
+    return np.empty((m, m, m, m)), np.zeros((m, m), np.bool_)
 
 
 @njit(cache=True)
-def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, rhs, f):
+def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, rhs, f, Sr,
+                   done):
     """out[m, r] = spline along the axis of F[m, :, r] at q (interval j), for each row m.
 
     A row whose nodes are all valid uses the full-axis weights ``w_full``; one with invalid
@@ -245,7 +271,8 @@ def _contract_rows(c, w_full, j, q, F, out, wc, stamp, qid, s, sub, diag, sup, r
             continue
         if stamp[mask] != qid:
             stamp[mask] = qid
-            if not _run_weights(c, mask, j, q, wc[mask], s, sub, diag, sup, rhs, f):
+            if not _run_weights(c, mask, j, q, wc[mask], s, sub, diag, sup, rhs, f, Sr,
+                                done):
                 wc[mask, 0] = np.nan
         if np.isnan(wc[mask, 0]):
             for r in range(R):
@@ -292,6 +319,7 @@ def _contract_cells(c, S, q, C, out):
     _weights(c, S, j, q, w_full)
     w = np.empty(n)
     s, sub, diag, sup, rhs, f = _spline_work(n)
+    Sr, done = _run_cache(n)
     for i in range(nc):
         for m in range(M):
             mask = 0
@@ -306,7 +334,8 @@ def _contract_cells(c, S, q, C, out):
             if mask == (1 << n) - 1:
                 for k in range(n):
                     w[k] = w_full[k]
-            elif n == 1 or not _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f):
+            elif n == 1 or not _run_weights(c, mask, j, q, w, s, sub, diag, sup, rhs, f,
+                                            Sr, done):
                 for e in range(4):
                     for r in range(R):
                         out[i, e, m, r] = np.nan
@@ -354,6 +383,9 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, C, q1, q2, q3, qx, out):
     st1 = np.full(z1, -1)
     st2 = np.full(z2, -1)
     st3 = np.full(z3, -1)
+    Sr1, dn1 = _run_cache(n1)
+    Sr2, dn2 = _run_cache(n2)
+    Sr3, dn3 = _run_cache(n3)
     for q in range(qx.size):
         i = _locate(cx, qx[q])
         h = cx[i + 1] - cx[i]
@@ -405,14 +437,16 @@ def _interp(c1, c2, c3, S1, S2, S3, cx, C, q1, q2, q3, qx, out):
         if n3 == 1:
             Q2[:, :] = P3[:, 0, :]
         else:
-            _contract_rows(c3, w3, j3, q3[q], P3, Q2, wc3, st3, q, s, sub, diag, sup, rhs, f)
+            _contract_rows(c3, w3, j3, q3[q], P3, Q2, wc3, st3, q, s, sub, diag, sup, rhs, f,
+                           Sr3, dn3)
         if n2 == 1:
             S[:, :] = Q[:, 0, :]
         else:
-            _contract_rows(c2, w2, j2, q2[q], Q, S, wc2, st2, q, s, sub, diag, sup, rhs, f)
+            _contract_rows(c2, w2, j2, q2[q], Q, S, wc2, st2, q, s, sub, diag, sup, rhs, f,
+                           Sr2, dn2)
         O1 = out[q:q + 1, :]
         if n1 == 1:
             O1[0, :] = S[0, :]
         else:
             _contract_rows(c1, w1, j1, q1[q], S.reshape((1, n1, R)), O1, wc1, st1, q, s, sub,
-                           diag, sup, rhs, f)
+                           diag, sup, rhs, f, Sr1, dn1)
