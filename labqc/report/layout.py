@@ -265,13 +265,21 @@ class Document:
         def put_row(cells, bold=False, colors=None, lines=1, header_row=False):
             h = row_h * (1 + 0.8 * (lines - 1))
             self.cur.y += h
-            for j, (cell, x, w) in enumerate(zip(cells, xs, widths, strict=False)):
-                col = colors[j] if colors and j < len(colors) else None
-                if col:
+            n = min(len(cells), len(widths))
+            cols = [(colors[j] if colors and j < len(colors) else None) for j in range(n)]
+            j = 0
+            while j < n:  # one rectangle per run of cells of one colour
+                k = j
+                while k + 1 < n and cols[k + 1] == cols[j]:
+                    k += 1
+                if cols[j]:
                     self.fig.patches.append(Rectangle(
-                        (x / PAGE_SIZE_IN[0], self._fy(self.cur.y)), w / PAGE_SIZE_IN[0],
-                        h / PAGE_SIZE_IN[1], transform=self.fig.transFigure,
-                        facecolor=col, edgecolor="none", zorder=0))
+                        (xs[j] / PAGE_SIZE_IN[0], self._fy(self.cur.y)),
+                        sum(widths[j:k + 1]) / PAGE_SIZE_IN[0], h / PAGE_SIZE_IN[1],
+                        transform=self.fig.transFigure, facecolor=cols[j], edgecolor="none",
+                        zorder=0))
+                j = k + 1
+            for j, (cell, x, w) in enumerate(zip(cells, xs, widths, strict=False)):
                 parts = str(cell).split("\n") if lines > 1 else [str(cell)]
                 for m, part in enumerate(parts):
                     y = self.cur.y - row_h * 0.28 - row_h * 0.8 * (len(parts) - 1 - m)
