@@ -395,9 +395,10 @@ def test_bad_requests_have_clear_messages(lib):
 def test_layer_curve_source_equals_the_library_lookup(model, base):
     """LibraryCurves on a layer table at a fixed Poisson ratio (the Poisson axis contracted
     once, then the smaller table interpolated) against lookup(): the same values to rounding
-    (rtol 1e-12), the same error estimates and status; points whose stencil has missing
-    nodes (near the no-rebound limit) take the full valid-run interpolation. The bundled
-    library (the test library has no layer tables)."""
+    (rtol 1e-12), the same error estimates and status; next to missing nodes (near the
+    no-rebound limit) the Poisson axis is contracted cell by cell with the valid-run
+    weights. A look-up of some responses only (``names``) gives the same values bit for
+    bit. The bundled library (the test library has no layer tables)."""
     from labqc.identify import LibraryCurves
     from labqc.library import load_library
 
@@ -419,6 +420,11 @@ def test_layer_curve_source_equals_the_library_lookup(model, base):
                                        err_msg=f"{model} {base} nu={nu} {k} err")
         np.testing.assert_array_equal(a["status"], r["status"], err_msg=f"{model} status")
         assert np.isnan(a["Pi_u"]).sum() == np.isnan(r["Pi_u"]).sum()
+        b = lc.responses(model, sh, P, chi, nu, base, layered=True, errors=(),
+                         with_status=False, names=("t_u_theta",))
+        assert set(b) == {"Pi_u", "Pi_rest", "t_u_theta", "error", "ok", "status"}
+        for k in ("Pi_u", "Pi_rest", "t_u_theta"):
+            np.testing.assert_array_equal(b[k], a[k], err_msg=f"{model} {k} (names)")
 
 
 def test_deep_penetration_with_paraboloid_curves_warns(lib):

@@ -2,8 +2,10 @@
 
 Shared by the library identification (:mod:`labqc.identify.library_id`, where one call of
 the residual function is one batch of master-curve look-ups) and usable by any fit whose
-residuals can be evaluated for many parameter rows at once. The per-start step arithmetic
-runs in the private numba kernels of :mod:`labqc.identify._lm_kernels`.
+residuals can be evaluated for many parameter rows at once. By default the steps minimise a
+quadratic model of the residuals (Jacobian and Hessians from one stencil of look-ups per
+trial point), which follows curved valleys instead of crawling along them. The per-start step
+arithmetic runs in the private numba kernels of :mod:`labqc.identify._lm_kernels`.
 """
 
 from __future__ import annotations
