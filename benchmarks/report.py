@@ -123,7 +123,9 @@ def main() -> None:
               "", f"In process: report / rest of qc = {rep[1][0] / rest[0]:.2f} (1 process), "
                   f"{rep[2][0] / rest[0]:.2f} (2 processes); CPU: {rep[1][3] / rest[3]:.2f}. "
                   f"Command: report cost {cli_pdf[0] - cli_no[0]:.2f} s = {cli_ratio:.2f} x the "
-                  f"rest of `labqc qc` (CPU: {(cli_pdf[3] - cli_no[3]) / cli_no[3]:.2f}).",
+                  f"rest of `labqc qc` (CPU: {(cli_pdf[3] - cli_no[3]) / cli_no[3]:.2f}). "
+                  f"Report CPU per page: {rep[1][3] / n_pages:.3f} s (1 process), "
+                  f"{rep[2][3] / n_pages:.3f} s (2 processes).",
               ""]
 
     # ---- 300-trace lot
@@ -167,8 +169,9 @@ def main() -> None:
               f"{t.get('report_s', float('nan')):.1f} | |",
               f"| the report alone, 1 process | {rep1[0]:.1f} | {rep1[3]:.1f} |",
               f"| the report alone, 2 processes | {rep2[0]:.1f} | {rep2[3]:.1f} |", "",
-              f"Verdict {big.verdict}. Writing the synthetic lot (not timed above): "
-              f"{t_write:.0f} s."]
+              f"Verdict {big.verdict}. Report CPU per page: {rep1[3] / pages:.3f} s (1 process), "
+              f"{rep2[3] / pages:.3f} s (2 processes). Writing the synthetic lot (not timed "
+              f"above): {t_write:.0f} s."]
     out = ROOT / "benchmarks" / "results" / "report.md"
     out.parent.mkdir(exist_ok=True)
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")

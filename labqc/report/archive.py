@@ -9,11 +9,12 @@ matplotlib cannot write: bookmarks, the XMP packet, the output intent and the fi
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import hashlib
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-__all__ = ["finish_pdf", "xmp_packet", "outline_entries"]
+__all__ = ["finish_pdf", "xmp_packet", "outline_entries", "prepare"]
 
 
 def outline_entries(titles: list[str]) -> list[tuple[int, str, str | None]]:
@@ -77,6 +78,15 @@ def xmp_packet(meta: dict, created: _dt.datetime, producer: str, pdfa: bool = Tr
     return xml.encode("utf-8")
 
 
+def prepare() -> None:
+    """Import pypdf and make the ICC profile now (e.g. while other processes draw the pages),
+    so that :func:`finish_pdf` only merges."""
+    import pypdf  # noqa: F401
+
+    _srgb_icc()
+
+
+@functools.lru_cache(maxsize=1)
 def _srgb_icc() -> bytes | None:
     """An sRGB ICC profile (littlecms through Pillow, which matplotlib requires)."""
     try:

@@ -183,6 +183,9 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
         for c, m in zip(conns, counts, strict=True):
             c.send(("start", first, total))
             first += m[1]
+        from labqc.report.archive import prepare
+
+        prepare()  # while the workers draw
         pending, done, drawn = set(conns), 0, {}
         while pending:  # phase 2: the pages as they are drawn
             for c in wait(list(pending)):
