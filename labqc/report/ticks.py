@@ -114,7 +114,7 @@ def _layer_class():
                          color=plan["labelcolor"], va=va, ha=ha, transform=tr)
                 self.texts.append(t)
             for a in (self.grid, self.marks, *self.texts):
-                a.set_figure(ax.get_figure(root=False))
+                a.set_figure(ax.figure)
 
         def get_children(self):
             return [self.grid, self.marks, *self.texts]
@@ -135,7 +135,7 @@ def _layer_class():
             x = plan["name"] == "xaxis"
             spine = self.ax.spines.get("bottom" if x else "left", self.ax)
             sb = spine.get_window_extent(renderer)  # without ticks: the axis has none now
-            dpi = self.ax.get_figure(root=True).dpi
+            dpi = self.ax.figure.dpi
             out = plan["size"] * dpi / 72.0 if plan["tick"] and plan["locs"] else 0.0
             with_ticks = Bbox.from_extents(sb.x0 - (0.0 if x else out),
                                            sb.y0 - (out if x else 0.0), sb.x1, sb.y1)
