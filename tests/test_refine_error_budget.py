@@ -126,5 +126,9 @@ def test_numerical_term_is_small_at_the_data_tied_tolerance():
     for k, f in b["variance_fraction"].items():
         assert f["numerical"] < 0.1, (k, f)  # measured 0.02
     assert b["numerical"]["per_impact"][0]["estimate"] == "defect correction (Richardson)"
+    from labqc.identify.workflow import report_lines
+
+    line = [ln for ln in report_lines(res) if ln.startswith("budget")]
+    assert len(line) == 1 and "numerical" in line[0] and "trace noise" in line[0], line
     for k, (z_all, _, inside) in _z(res, mat).items():
         assert inside, (k, z_all)

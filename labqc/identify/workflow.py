@@ -362,6 +362,16 @@ def report_lines(res) -> list[str]:
     out.append(f"{'identif.':<11} condition number {res.condition_number:.3g}, chi2 "
                f"{res.chi2:.3g} ({res.dof} dof)")
     out.append(f"{'identif.':<11} {res.identifiability['text']}")
+    budget = res.error_budget
+    if budget and budget.get("variance_fraction"):
+        fr = budget["variance_fraction"]
+        terms = list(next(iter(fr.values())))
+        parts = []
+        for term in terms:
+            name = max(fr, key=lambda k: fr[k][term])
+            parts.append(f"{term} {100 * fr[name][term]:.0f} % ({name})")
+        out.append(f"{'budget':<11} largest share of a parameter's variance: "
+                   + ", ".join(parts))
     v = res.verification
     if v is not None:
         parts = [f"{m} {100 * getattr(v, m):+.2f} %" for m in
