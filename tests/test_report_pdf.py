@@ -48,7 +48,12 @@ def _texts(reader):
 
 
 def test_archival_pdf(lot_result, tmp_path):
+    import gc
+
+    frozen = gc.get_freeze_count()
     path = write_report(lot_result, tmp_path / "r.pdf", workers=1)
+    assert gc.get_freeze_count() == frozen == 0, "the pages set aside from the collector " \
+        "while drawing must be handed back"
     r = pypdf.PdfReader(str(path))
     fonts = _fonts(r)
     assert fonts, "no font found"

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import gc
 import os
 import tempfile
 import threading
@@ -85,10 +86,24 @@ def _chunks(costs: list[float], n: int) -> list[range]:
 def _draw_pages(figs, pages: range, path: str, done: Callable[[int], None]) -> None:
     from matplotlib.backends.backend_pdf import PdfPages
 
+    gc.freeze()  # the built pages (see _gc_aside)
     with PdfPages(path) as pdf:
         for k in pages:
             pdf.savefig(figs[k])
             done(k)
+
+
+@contextlib.contextmanager
+def _gc_aside():
+    """Built pages are 10^5 long-lived objects that Python's garbage collector would traverse
+    again and again while they are drawn (about a tenth of the drawing time): what exists is
+    set aside (``gc.freeze``) on entry and again before drawing, and handed back to the
+    collector on exit; what the drawing leaves is still collected."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover - in a child
@@ -249,7 +264,8 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
         meta, created = _metadata(result)
         with atomic_path(path) as tmp, tempfile.TemporaryDirectory(
                 prefix=".report-", dir=path.parent) as d:
-            parts, titles = _render(result, Path(d), workers, progress)
+            with _gc_aside():
+                parts, titles = _render(result, Path(d), workers, progress)
             finish_pdf(parts, Path(tmp), titles, meta, created)
     result.provenance.setdefault("timing", {})["report_s"] = time.perf_counter() - t0
     return path
