@@ -96,9 +96,10 @@ def _draw_pages(figs, pages: range, path: str, done: Callable[[int], None]) -> N
 @contextlib.contextmanager
 def _gc_aside():
     """Built pages are 10^5 long-lived objects that Python's garbage collector would traverse
-    again and again while they are drawn (about a tenth of the drawing time): what exists is
-    set aside (``gc.freeze``) on entry and again before drawing, and handed back to the
-    collector on exit; what the drawing leaves is still collected."""
+    again and again while more are built and drawn (about a tenth of the report's time): what
+    exists is set aside (``gc.freeze``) on entry, after each section built and before
+    drawing, and handed back to the collector on exit; what the drawing leaves is still
+    collected."""
     gc.freeze()
     try:
         yield
@@ -114,6 +115,7 @@ def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover -
         every = _pages.sections(result)
         for k in secs:
             every[k][2](doc)
+            gc.freeze()  # see _gc_aside
         conn.send(("count", len(doc.pages), list(doc.titles)))
         _kind, first, total = conn.recv()
         figs = doc.finish(first, total)
@@ -156,7 +158,10 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
     costs = [c for _, c, _ in secs]
     workers = max(1, min(workers, int(sum(costs) // MIN_PAGES_PER_WORKER), len(secs)))
     if workers == 1 or not _can_fork():
-        doc = _pages.build_document(result)
+        doc = _pages.new_document(result)
+        for _name, _cost, draw in secs:
+            draw(doc)
+            gc.freeze()  # see _gc_aside
         figs = doc.finish()
         part = folder / "pages.pdf"
         n = len(figs)
