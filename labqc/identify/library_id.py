@@ -618,6 +618,39 @@ def _covariance(pb: _Problem, q) -> tuple[np.ndarray, float]:
     return cov, cond
 
 
+def _error_budget(pb: _Problem, q, cov) -> dict | None:
+    """Each parameter's variance split into its sources: the features' measurement
+    uncertainty, the library's interpolation error, the model-error floor (the three parts
+    of every feature's sigma, ``set_sigma``) and the auxiliary data. With cov = (JᵀJ)⁻¹
+    the parts cov·Jᵀ·W_k·J·cov (W_k the part's share of each row's variance) sum to cov."""
+    if not np.all(np.isfinite(cov)):
+        return None
+    J = pb.jac(q, penalties=False)
+    nf = pb.meas.size
+    e = np.nan_to_num(pb.predict(q)["err"][0], nan=0.0)
+    sig2 = pb.sigma ** 2
+    shares = {"measurement": pb.sig_meas ** 2 / sig2, "library interpolation": e ** 2 / sig2,
+              "model-error floor": (pb.model_error * pb.meas) ** 2 / sig2}
+    Jf, Jp = J[:nf], J[nf:]
+    var = {k: np.einsum("ij,jk,ki->i", cov, (Jf * w.ravel()[:, None]).T @ Jf, cov)
+           for k, w in shares.items()}
+    var["auxiliary data"] = (np.einsum("ij,jk,ki->i", cov, Jp.T @ Jp, cov) if Jp.size
+                             else np.zeros(len(q)))
+    dp = np.abs(np.diag(pb.spec.jacobian_params(q)))
+    out = {"terms": {"measurement": "the features' measurement uncertainty",
+                     "library interpolation": "the master curves' interpolation error",
+                     "model-error floor": "the relative model-error floor (settings)",
+                     "auxiliary data": "the priors' stated uncertainties"},
+           "variance_fraction": {}, "std": {}}
+    for i, name in enumerate(pb.spec.param_names):
+        tot = sum(float(v[i]) for v in var.values())
+        out["variance_fraction"][name] = {k: (float(v[i]) / tot if tot > 0 else 0.0)
+                                          for k, v in var.items()}
+        out["std"][name] = {k: float(dp[i] * math.sqrt(max(float(v[i]), 0.0)))
+                            for k, v in var.items()}
+    return out
+
+
 def _param_stats(spec: ModelSpec, q, cov):
     params = spec.params_from_q(q)
     names = list(spec.param_names)  # the identified ones; fixed parameters are given exactly
@@ -901,6 +934,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
     q = sel["q"]
     pb.set_sigma(q)
     cov, cond = _covariance(pb, q)
+    budget = _error_budget(pb, q, cov)
     params, conf, intervals, corr = _param_stats(spec, q, cov)
     if not np.all(np.isfinite(cov)):
         warnings.append("the parameters are not identifiable from these data (singular "
@@ -949,6 +983,7 @@ def identify_library(impacts, model: str, setup: RigSetup | None = None, *, prio
         "starts": {"scan_minima": len(starts), "polished": len(polish_starts),
                    "screened_out": len(scan_rejected)},
         "p_value": pval,
+        "error_budget": budget,
         "residuals": {n: float(v) for n, v in zip(pb.residual_names(),
                                                    pb.rows(q, penalties=False)[0],
                                                    strict=True)},
