@@ -217,7 +217,8 @@ def _departure_solve(tt, x, t_dep, p, direction, accel, dt, n_terms=2):
 def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None = None,
                   acceleration: float | None = None, search: float = 8.0,
                   n_terms: int = 2,
-                  p_bounds: tuple[float, float] | None = None) -> DepartureFit:
+                  p_bounds: tuple[float, float] | None = None,
+                  p_std: float = 0.0) -> DepartureFit:
     """Fit where a trace departs from a free run (contact onset or separation).
 
     Parameters
@@ -244,6 +245,11 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
         at the onset of a sphere or paraboloid on a linear viscoelastic specimen the
         deviation grows as s^3.5 (instantaneous modulus) to s^3 (creep ~ sqrt(t)), and an
         unbounded p lets a soft onset pass for a kink (p ~ 2) several samples late.
+        Equal bounds fix the exponent: only ``t_dep`` (and the linear coefficients) are
+        fitted.
+    p_std : float
+        With a fixed exponent, its standard uncertainty [1]: ``t_dep_std`` is that of the
+        fit with a normal prior of this width on p at the fixed value (0: p known exactly).
 
     Returns
     -------
@@ -264,10 +270,13 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
     g0 = (t_guess - t_ref) / dt
 
     p_lo, p_hi = _P_BOUNDS if p_bounds is None else (float(p_bounds[0]), float(p_bounds[1]))
-    if not 0.0 < p_lo < p_hi:
-        raise LabqcError(f"p_bounds must be 0 < low < high, got {p_bounds}")
+    if not 0.0 < p_lo <= p_hi:
+        raise LabqcError(f"p_bounds must be 0 < low <= high, got {p_bounds}")
+    fixed_p = p_lo == p_hi
     p_grid = _P_GRID[(_P_GRID >= p_lo) & (_P_GRID <= p_hi)]
-    if p_grid.size < 2:
+    if fixed_p:
+        p_grid = np.array([p_lo])
+    elif p_grid.size < 2:
         p_grid = np.linspace(p_lo, p_hi, 3)
 
     def cost(theta):
@@ -286,14 +295,23 @@ def fit_departure(t, x, t_guess: float, direction: int = 1, t_ref: float | None 
             c = cost((t_dep, p))
             if c < best[0]:
                 best = (c, t_dep, p)
-    x_nm, f_nm = nelder_mead(cost, [[best[1], best[2]], [best[1] + 0.5, best[2]],
-                                    [best[1], best[2] + 0.5]],
-                             xatol=1e-3, fatol=1e-7 * max(best[0], 1e-300), maxiter=400)
-    t_dep_s, p = (x_nm if f_nm <= best[0] else np.array(best[1:]))
+    fatol = 1e-7 * max(best[0], 1e-300)
+    if fixed_p:  # one nonlinear parameter: a 1-D simplex over t_dep
+        x_nm, f_nm = nelder_mead(lambda th: cost((th[0], p_lo)),
+                                 [[best[1]], [best[1] + 0.5]], xatol=1e-3, fatol=fatol,
+                                 maxiter=400)
+        t_dep_s = float(x_nm[0]) if f_nm <= best[0] else best[1]
+        p = p_lo
+    else:
+        x_nm, f_nm = nelder_mead(cost, [[best[1], best[2]], [best[1] + 0.5, best[2]],
+                                        [best[1], best[2] + 0.5]],
+                                 xatol=1e-3, fatol=fatol, maxiter=400)
+        t_dep_s, p = (x_nm if f_nm <= best[0] else np.array(best[1:]))
     coef, r = _departure_solve(tt, x, t_dep_s, p, direction, acceleration, dt, n_terms)
-    n_par = n_lin + 2 + n_terms
+    n_par = n_lin + (1 if fixed_p else 2) + n_terms
     sigma = float(np.sqrt(r @ r / max(t.size - n_par, 1)))
-    t_std = _departure_std(tt, x, t_dep_s, p, direction, acceleration, dt, sigma, n_terms)
+    t_std = _departure_std(tt, x, t_dep_s, p, direction, acceleration, dt, sigma, n_terms,
+                           p_std=(p_std if fixed_p else None))
     if acceleration is None:
         b0, b1, b2 = coef[0], coef[1] / dt, coef[2] / dt ** 2
     else:
@@ -351,21 +369,28 @@ def nelder_mead(f, simplex, xatol: float, fatol: float, maxiter: int):
     return sim[k], float(fs[k])
 
 
-def _departure_std(tt, x, t_dep, p, direction, accel, dt, sigma, n_terms):
-    """Standard uncertainty of t_dep [samples] from a finite-difference Jacobian."""
+def _departure_std(tt, x, t_dep, p, direction, accel, dt, sigma, n_terms, p_std=None):
+    """Standard uncertainty of t_dep [samples] from a finite-difference Jacobian of t_dep
+    and p; ``p_std`` (a fixed exponent): p's prior standard uncertainty adds 1/p_std² to
+    its information (0: t_dep alone)."""
     def model(theta):
         _, r = _departure_solve(tt, x, theta[0], theta[1], direction, accel, dt, n_terms)
         return x - r
 
     base = np.array([t_dep, p], float)
     cols = []
-    for j, h in enumerate((1e-4, 1e-4)):
+    for j, h in enumerate((1e-4,) if p_std == 0.0 else (1e-4, 1e-4)):
         e = np.zeros(2)
         e[j] = h
         cols.append((model(base + e) - model(base - e)) / (2 * h))
     J = np.column_stack(cols)
+    if not sigma > 0:  # a noise-free fit
+        return 0.0
+    info = J.T @ J / sigma ** 2
+    if p_std:  # a normal prior on the fixed exponent
+        info[1, 1] += 1.0 / p_std ** 2
     try:
-        cov = np.linalg.inv(J.T @ J) * sigma ** 2
+        cov = np.linalg.inv(info)
     except np.linalg.LinAlgError:
         return float("inf")
     return float(np.sqrt(max(cov[0, 0], 0.0)))

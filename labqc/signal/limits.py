@@ -122,6 +122,20 @@ class AnalysisLimits:
     onset_elastic_p : float
         ... and again with the exponent held at this value (the instantaneous-elastic
         Hertz departure s^3.5); that change of t0 enters too (p and t0 trade off).
+    separation_p_bounds : (float, float)
+        Admissible exponents of the separation departure ``s^p`` (equal: the exponent is
+        fixed). The contact force of a sphere or paraboloid vanishes at separation as
+        s^1.5 (an elastic-like unloading of the last contact: measured s^1.46-1.58 on a
+        LOG half-space impact), so the departure grows as s^3.5. A free exponent trades
+        off with the separation time along a flat valley: p 5 with the separation 30
+        samples late fitted as well as p 3.5 at the truth (5 kHz, a soft separation whose
+        last 30 samples are within the noise of the free run).
+    separation_p_std : float
+        Standard uncertainty of that exponent, a normal prior in the separation time's
+        uncertainty [1]: the force's local exponent over the last 5-20 % of the contact is
+        1.43-1.74 on the five laws' impacts of the coverage benchmark (1.49-1.55 over the
+        last 1-5 %), so the fitted window's effective p lies in 3.43-3.74: a rectangle of
+        half-width 0.25 about 3.5, std 0.25/sqrt(3).
     separation_model_error : float
         Model error of the separation fit (synthetic viscoelastic traces) [samples] ...
     separation_model_error_rel : float
@@ -212,6 +226,8 @@ class AnalysisLimits:
     onset_sensitivity_fraction: float = 0.85
     onset_elastic_p: float = 3.5
     onset_model_error_rel: float = 0.002
+    separation_p_bounds: tuple[float, float] = (3.5, 3.5)
+    separation_p_std: float = 0.144
     separation_model_error: float = 1.0
     separation_model_error_rel: float = 0.005
     separation_pilot_error: float = 4.0

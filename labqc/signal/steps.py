@@ -838,7 +838,9 @@ def rebound(p: Prepared, pl: Pilot, ap: Approach, on: Onset, s: AnalysisSettings
     try:
         dep_sep = fit_departure(t[sel], x[sel], float(t[i_sep_r]), -1,
                                 t_ref=float(t[post_idx[0]]), acceleration=post_accel,
-                                n_terms=lim.separation_terms)
+                                n_terms=lim.separation_terms,
+                                p_bounds=lim.separation_p_bounds,
+                                p_std=lim.separation_p_std)
         if t[i_pk] < dep_sep.t_dep < t[post_idx[-1]]:
             # fit statistics plus the model error of the power-law departure at
             # separation (synthetic viscoelastic traces)
