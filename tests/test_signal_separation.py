@@ -76,3 +76,20 @@ def test_fixed_exponent_fit_and_its_prior():
     assert fixed.t_dep_std < prior.t_dep_std <= free.t_dep_std * (1 + 1e-6)
     tiny = fit_departure(t, x, 0.029, -1, n_terms=1, p_bounds=(3.5, 3.5), p_std=1e-9)
     assert tiny.t_dep_std == pytest.approx(fixed.t_dep_std, rel=1e-6)
+
+
+def test_t_u_uncertainty_with_a_surface_reference_is_not_a_flat_floor(soft_tail):
+    """t_u with a surface reference: its stated std (window spread and the velocity noise
+    over the deceleration at t_u) against the actual scatter over 16 noise seeds at
+    1.2 kHz. The flat 0.1-sample floor it replaced gave rms z 0.39 here (now 0.62; t_u 98-99 %
+    covered in the benchmark); allowed: rms z in [0.45, 1.6], no |z| beyond 3."""
+    zs = []
+    for seed in range(16):
+        tr, truth = synthetic_trace(soft_tail, V, FRICTION / M, fs=1200.0, noise=2e-6,
+                                    seed=2000 + seed)
+        k = analyse_impact(tr, RigParams(M=M, R=R, friction_force=FRICTION,
+                                         surface_position=0.03, profile="sphere"))
+        zs.append((k.t_u - truth["t_u"]) / k.uncertainty["t_u"])
+    rms = float(np.sqrt(np.mean(np.square(zs))))
+    assert 0.45 <= rms <= 1.6, (rms, zs)
+    assert np.max(np.abs(zs)) <= 3.0, zs

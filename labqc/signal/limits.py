@@ -162,7 +162,9 @@ class AnalysisLimits:
     array_margin : int
         Smallest margin of the reported arrays beyond the contact [samples].
     t_u_resolution, t_a_resolution : float
-        Resolution terms of the t_u and t_a uncertainties [samples].
+        Resolution terms of the t_u and t_a uncertainties [samples] (t_u: only where the
+        deceleration at t_u is not positive; otherwise the velocity noise over that
+        deceleration is t_u's noise term).
     friction_fraction : float
         Check ``friction_small``: friction within this fraction of a_max [1].
     max_penetration_ratio : float

@@ -1038,6 +1038,14 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
 
     sig_a = ap.sigma_x * noise_gain(w.k, s.order, 2) / dt ** 2
     sig_u0 = ap.sigma_x * noise_gain(w.k, s.order, 0)
+    # t_u is the zero crossing of the smoothed velocity: its noise is the velocity's noise
+    # over the slope there (the deceleration at t_u). A flat 0.1-sample resolution term
+    # instead was 3x the actual t_u error with a surface reference at 1.2 kHz (0.04
+    # samples rms; the window spread covers it) and made t_u 98-99 % covered.
+    a_tu = float(np.interp(f0["t_u"], f0["t"], f0["a"])) if "a" in f0 else math.nan
+    sig_v = ap.sigma_x * noise_gain(w.k, s.order, 1) / dt
+    sig_tu = (sig_v / a_tu if math.isfinite(a_tu) and a_tu > 0
+              else lim.t_u_resolution * dt)
     t0_std, x_s_std = on.t0_std, 0.0
     if on.method == "departure fit":  # the departure law's model error at the contact's scale
         t0_std = math.hypot(t0_std, lim.onset_model_error_rel * (rb.t_sep - on.t0))
@@ -1046,8 +1054,7 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
         "V": on.V_std,
         "friction_decel": ap.friction_std,
         "u_max": math.sqrt(spread("u_max") ** 2 + sig_u0 ** 2 + x_s_std ** 2),
-        "t_u": math.sqrt(spread("t_u") ** 2 + t0_std ** 2
-                         + (lim.t_u_resolution * dt) ** 2),
+        "t_u": math.sqrt(spread("t_u") ** 2 + t0_std ** 2 + sig_tu ** 2),
         "a_max": math.sqrt(_a_max_bias(w, spread("a_max")) ** 2 + sig_a ** 2),
         "t_a": math.sqrt(spread("t_a") ** 2 + t0_std ** 2
                          + (lim.t_a_resolution * dt) ** 2),
