@@ -94,34 +94,41 @@ def scale(args) -> None:
                 DEMO_SPEC_TOML.replace("specimens = 3", f"specimens = {args.big_specimens}", 1),
                 source=f"sylomer-sr110d.toml, specimens = {args.big_specimens}"), len(files), 1)]
     rows = []
+
+    def run_backend(bname, opts):
+        run_qc(demo.lot, lots[0][2], out=tmp / "warm" / "w.pdf", register=None, pdf=False,
+               **opts)  # warm-up: worker start-up, imports, caches
+        for lname, lot, spec, n, reps in lots:
+            runs = {False: [], True: []}  # (wall, report_s, result) of every run
+            for pdf in (False, True):
+                for _ in range(reps):
+                    t0 = time.perf_counter()
+                    res = run_qc(lot, spec, out=tmp / "out" / f"{lname[:4]}.pdf",
+                                 register=None, pdf=pdf, **opts)
+                    wall = time.perf_counter() - t0
+                    rep = res.provenance.get("timing", {}).get("report_s", 0.0)
+                    runs[pdf].append((wall, rep, res))
+            wall0 = statistics.median(w for w, _, _ in runs[False])
+            wall1 = statistics.median(w for w, _, _ in runs[True])
+            rep = statistics.median(r for _, r, _ in runs[True])
+            rest = statistics.median(w - r for w, r, _ in runs[True])  # same runs
+            res0 = runs[False][-1][2]
+            rows.append((lname, n, bname, res0.provenance.get("workers"), wall0, wall1, rep,
+                         rep / rest, n / wall0, res0.verdict))
+            print(f"{lname:<14} {bname:<30} without PDF {wall0:7.2f} s, with PDF "
+                  f"{wall1:7.2f} s (report {rep:6.2f} s = {rep / rest:.2f} x the rest of "
+                  f"that run); {n / wall0:.1f} traces/s; verdict {res0.verdict}",
+                  flush=True)
+
+    # the local backends first, with no cluster running: a LocalCluster keeps threads in this
+    # process, and a process with threads draws the report in one process (no fork), which
+    # is not what `labqc qc --workers N` does
+    for bname, opts in (("in this process", {"workers": 1}),
+                        ("2 local processes", {"workers": 2})):
+        run_backend(bname, opts)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster:
-        backends = [("in this process", {"workers": 1}), ("2 local processes", {"workers": 2}),
-                    ("Dask, 2 workers on 127.0.0.1", {"scheduler": cluster.scheduler_address})]
-        for bname, opts in backends:
-            run_qc(demo.lot, lots[0][2], out=tmp / "warm" / "w.pdf", register=None, pdf=False,
-                   **opts)  # warm-up: worker start-up, imports, caches
-            for lname, lot, spec, n, reps in lots:
-                runs = {False: [], True: []}  # (wall, report_s, result) of every run
-                for pdf in (False, True):
-                    for _ in range(reps):
-                        t0 = time.perf_counter()
-                        res = run_qc(lot, spec, out=tmp / "out" / f"{lname[:4]}.pdf",
-                                     register=None, pdf=pdf, **opts)
-                        wall = time.perf_counter() - t0
-                        rep = res.provenance.get("timing", {}).get("report_s", 0.0)
-                        runs[pdf].append((wall, rep, res))
-                wall0 = statistics.median(w for w, _, _ in runs[False])
-                wall1 = statistics.median(w for w, _, _ in runs[True])
-                rep = statistics.median(r for _, r, _ in runs[True])
-                rest = statistics.median(w - r for w, r, _ in runs[True])  # same runs
-                res0 = runs[False][-1][2]
-                rows.append((lname, n, bname, res0.provenance.get("workers"), wall0, wall1, rep,
-                             rep / rest, n / wall0, res0.verdict))
-                print(f"{lname:<14} {bname:<30} without PDF {wall0:7.2f} s, with PDF "
-                      f"{wall1:7.2f} s (report {rep:6.2f} s = {rep / rest:.2f} x the rest of "
-                      f"that run); {n / wall0:.1f} traces/s; verdict {res0.verdict}",
-                      flush=True)
+        run_backend("Dask, 2 workers on 127.0.0.1", {"scheduler": cluster.scheduler_address})
     lines = ["# labqc qc at production scale (benchmarks/qc.py --scale)", "", info, "",
              f"run_qc wall time, register off; after one warm-up run per backend; demo lot: "
              f"median of {args.repeats}, {lots[1][0]}: one run. 'report' is "

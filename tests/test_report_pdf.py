@@ -236,3 +236,37 @@ def test_provenance_page_names_the_dask_cluster(lot_result):
     assert "scheduler tcp://10.0.0.5:8786" in page_text(res, "Lot QC report")
     local = page_text(lot_result, "Provenance")
     assert "Dask" not in local and "evaluated on" in local
+
+
+def test_spawned_workers_while_threads_run(lot_result, tmp_path, monkeypatch):
+    """With a thread running (as under a Dask client) the pages are drawn by spawned
+    processes - fresh interpreters that set the PDF settings themselves - when the report is
+    long enough; the file equals the serial one page for page (text and outline), and its
+    fonts are still embedded TrueType subsets (the spawned child must apply RC itself)."""
+    import threading
+
+    serial = write_report(lot_result, tmp_path / "s.pdf", workers=1)
+    monkeypatch.setattr(report_pdf, "MIN_COST_PER_SPAWNED_WORKER", 1)
+    methods = []
+    real = report_pdf._start_method
+    monkeypatch.setattr(report_pdf, "_start_method", lambda: methods.append(real()) or
+                        methods[-1])
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait, daemon=True)
+    t.start()
+    try:
+        par = write_report(lot_result, tmp_path / "p.pdf", workers=2)
+    finally:
+        stop.set()
+        t.join()
+    assert methods == ["spawn"], methods
+    rs, rp = pypdf.PdfReader(str(serial)), pypdf.PdfReader(str(par))
+    assert _texts(rs) == _texts(rp)
+    assert [o.title for o in rp.outline if not isinstance(o, list)] == [
+        o.title for o in rs.outline if not isinstance(o, list)]
+    fonts = set()
+    for page in rp.pages:
+        for f in (page["/Resources"].get("/Font") or {}).values():
+            f = f.get_object()
+            fonts.add(str(f["/Subtype"]))
+    assert fonts and "/Type3" not in fonts, fonts

@@ -1,9 +1,10 @@
 """Render the report pages to one archival PDF, in parallel processes when that pays.
 
 The pages are built once (:func:`labqc.report.pages.build_document`); matplotlib then draws
-them into PDF page files - in forked worker processes, each drawing a contiguous run of pages,
-when there are enough pages and the process is single-threaded (forking a process with
-threads can deadlock), else in this process - and :func:`labqc.report.archive.finish_pdf`
+them into PDF page files - in worker processes, each drawing a contiguous run of pages, when
+there are enough pages: forked when the process is single-threaded, spawned when it runs
+threads (forking a process with threads can deadlock; a spawned process costs ~1 s, so only
+for a long report), else in this process - and :func:`labqc.report.archive.finish_pdf`
 merges them with the outline, XMP metadata and an sRGB output intent. Fonts are embedded as
 TrueType (``pdf.fonttype = 42``), never Type 3. The file is written atomically.
 """
@@ -24,7 +25,8 @@ from labqc.errors import LabqcError
 from labqc.io.atomic import atomic_path
 from labqc.report import pages as _pages
 
-__all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_PER_WORKER"]
+__all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_PER_WORKER",
+           "MIN_COST_PER_SPAWNED_WORKER"]
 
 #: matplotlib settings of the PDF: TrueType fonts embedded (subsets), no Type 3 fonts.
 RC = {"pdf.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
@@ -32,6 +34,11 @@ RC = {"pdf.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
 #: :func:`labqc.report.pages.sections`' costs (a cover page, about 0.1 s of CPU): a process
 #: with its own font subsets costs about as much as drawing 2-3 pages.
 MIN_PAGES_PER_WORKER = 6
+#: When this process runs threads (e.g. a Dask client), forking is unsafe and the drawing
+#: processes are spawned instead: a fresh interpreter that imports matplotlib and labqc and
+#: receives the lot result (about 1 s before it draws), which pays only for a long report:
+#: at least this much work per spawned process (same units; the 300-trace report is ~300).
+MIN_COST_PER_SPAWNED_WORKER = 60
 
 
 def report_figures(result) -> list[tuple[str, object]]:
@@ -111,18 +118,22 @@ def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover -
     """Build the sections ``secs`` into a document of their own, learn the first page number
     and the total from the parent, add the footers, draw the pages into ``path``."""
     try:
-        doc = _pages.new_document(result)
-        every = _pages.sections(result)
-        for k in secs:
-            every[k][2](doc)
-            gc.freeze()  # see _gc_aside
-        conn.send(("count", len(doc.pages), list(doc.titles)))
-        _kind, first, total = conn.recv()
-        figs = doc.finish(first, total)
-        if figs:
-            _draw_pages(figs, range(len(figs)), path,
-                        lambda k: conn.send(("page", doc.titles[k])))
-        conn.send(("done", bool(figs)))
+        import matplotlib
+
+        # a forked child has these from the parent already; a spawned one needs them set
+        with matplotlib.rc_context(RC), _lean_font_subsets():
+            doc = _pages.new_document(result)
+            every = _pages.sections(result)
+            for k in secs:
+                every[k][2](doc)
+                gc.freeze()  # see _gc_aside
+            conn.send(("count", len(doc.pages), list(doc.titles)))
+            _kind, first, total = conn.recv()
+            figs = doc.finish(first, total)
+            if figs:
+                _draw_pages(figs, range(len(figs)), path,
+                            lambda k: conn.send(("page", doc.titles[k])))
+            conn.send(("done", bool(figs)))
     except BaseException as exc:  # noqa: BLE001 - reported to the parent
         try:
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
@@ -152,12 +163,26 @@ def _can_fork() -> bool:
     return "fork" in mp.get_all_start_methods() and threading.active_count() == 1
 
 
+def _start_method() -> str | None:
+    """How drawing processes start: ``"fork"`` in a single-threaded process, ``"spawn"``
+    when threads run (forking then can deadlock), None when neither is available."""
+    import multiprocessing as mp
+
+    if _can_fork():
+        return "fork"
+    return "spawn" if "spawn" in mp.get_all_start_methods() else None
+
+
 def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], list[str]]:
     """Draw the report into page files in ``folder``: ``(files in order, page titles)``."""
+    import multiprocessing as mp
+
     secs = _pages.sections(result)
     costs = [c for _, c, _ in secs]
-    workers = max(1, min(workers, int(sum(costs) // MIN_PAGES_PER_WORKER), len(secs)))
-    if workers == 1 or not _can_fork():
+    method = _start_method()
+    per = MIN_PAGES_PER_WORKER if method == "fork" else MIN_COST_PER_SPAWNED_WORKER
+    workers = max(1, min(workers, int(sum(costs) // per), len(secs)))
+    if workers == 1 or method is None:
         doc = _pages.new_document(result)
         for _name, _cost, draw in secs:
             draw(doc)
@@ -168,11 +193,11 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
         _draw_pages(figs, range(n), str(part), lambda k: progress and progress(
             k + 1, n, doc.titles[k]))
         return [part], list(doc.titles)
-    import multiprocessing as mp
     from multiprocessing.connection import wait
 
-    _preload()
-    ctx = mp.get_context("fork")
+    if method == "fork":
+        _preload()
+    ctx = mp.get_context(method)
     chunks = _chunks(costs, workers)
     parts = [folder / f"pages-{r.start:04d}.pdf" for r in chunks]
     procs, conns = [], []
@@ -240,7 +265,9 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
     workers : int, optional
         Processes drawing pages (default: the machine's CPUs, at most 4). Fewer are used
         when each would get less than :data:`MIN_PAGES_PER_WORKER` cover pages' worth of
-        drawing, and one when this process runs other threads (e.g. a Dask client).
+        drawing. When this process runs other threads (e.g. a Dask client) the processes are
+        spawned, not forked, and only for at least :data:`MIN_COST_PER_SPAWNED_WORKER` each
+        (a long report); a shorter one is drawn in this process.
     progress : callable, optional
         ``progress(i, n, title)`` after each page drawn (``i`` of ``n``).
 
