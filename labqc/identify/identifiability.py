@@ -146,7 +146,7 @@ def identifiability(res) -> dict[str, Any]:
         ``combinations``: list of ``{"expression", "exponents", "rel_std", "status"}``, best
         determined first; ``parameters``: name -> ``{"rel_std", "status"}`` (marginal);
         ``determined`` / ``not_determined``: the expressions; ``advice``: what would determine
-        the rest; ``text``: all of it in one sentence. Empty lists when the covariance is not
+        the rest (the combinations not determined or only weakly determined); ``text``: all of it in one sentence. Empty lists when the covariance is not
         available.
     """
     model = res.model
@@ -185,7 +185,10 @@ def identifiability(res) -> dict[str, Any]:
                          if c["status"] == "determined"]
     undetermined = [c for c in out["combinations"] if c["status"] == "not determined"]
     out["not_determined"] = [c["expression"] for c in undetermined]
-    if undetermined:
+    # advice for every combination the data leave open (not determined, or only weakly: a
+    # QC band on a parameter may still be wider than what the data resolve)
+    open_ = [c for c in out["combinations"] if c["status"] != "determined"]
+    if open_:
         params = spec.params_from_q(res.q)
         given = {p.get("name") for p in (res.priors or [])}
         helps = []
@@ -196,7 +199,7 @@ def identifiability(res) -> dict[str, Any]:
             if g is None or not np.any(g):
                 continue
             gn = g / np.linalg.norm(g)
-            for c in undetermined:
+            for c in open_:
                 e = np.array([c["exponents"].get(n, 0.0) for n in names])
                 if np.linalg.norm(e) and abs(gn @ e) / np.linalg.norm(e) > 0.3:
                     helps.append(AUX_WORDS.get(aux, aux))
