@@ -1041,7 +1041,7 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
     # t_u is the zero crossing of the smoothed velocity: its noise is the velocity's noise
     # over the slope there (the deceleration at t_u). A flat 0.1-sample resolution term
     # instead was 3x the actual t_u error with a surface reference at 1.2 kHz (0.04
-    # samples rms; the window spread covers it) and made t_u 98-99 % covered.
+    # samples rms; the window spread covers it): rms z 0.32 there, now 0.70.
     a_tu = float(np.interp(f0["t_u"], f0["t"], f0["a"])) if "a" in f0 else math.nan
     sig_v = ap.sigma_x * noise_gain(w.k, s.order, 1) / dt
     sig_tu = (sig_v / a_tu if math.isfinite(a_tu) and a_tu > 0
