@@ -618,6 +618,25 @@ def _covariance(pb: _Problem, q) -> tuple[np.ndarray, float]:
     return cov, cond
 
 
+def _variance_part(cov, M):
+    """diag(cov·M·cov): the part of each coordinate's variance carried by residual rows whose
+    information is M = JᵀWJ (with cov = (JᵀJ)⁻¹ the parts of all rows sum to cov's diagonal)."""
+    return np.einsum("ij,jk,ki->i", cov, M, cov)
+
+
+def _budget_split(names, dparam_dq, parts: dict) -> tuple[dict, dict]:
+    """``(variance_fraction, std)`` per parameter ``names[i]`` and term from each term's
+    variance ``parts[term][i]`` in the coordinate q; std in the parameter's unit
+    (``|dparam_dq[i]|`` × sqrt). Shared by the library's and the refinement's budgets."""
+    frac, std = {}, {}
+    for i, name in enumerate(names):
+        tot = sum(float(v[i]) for v in parts.values())
+        frac[name] = {k: (float(v[i]) / tot if tot > 0 else 0.0) for k, v in parts.items()}
+        std[name] = {k: float(abs(dparam_dq[i]) * math.sqrt(max(float(v[i]), 0.0)))
+                     for k, v in parts.items()}
+    return frac, std
+
+
 def _error_budget(pb: _Problem, q, cov) -> dict | None:
     """Each parameter's variance split into its sources: the features' measurement
     uncertainty, the library's interpolation error, the model-error floor (the three parts
@@ -632,23 +651,14 @@ def _error_budget(pb: _Problem, q, cov) -> dict | None:
     shares = {"measurement": pb.sig_meas ** 2 / sig2, "library interpolation": e ** 2 / sig2,
               "model-error floor": (pb.model_error * pb.meas) ** 2 / sig2}
     Jf, Jp = J[:nf], J[nf:]
-    var = {k: np.einsum("ij,jk,ki->i", cov, (Jf * w.ravel()[:, None]).T @ Jf, cov)
-           for k, w in shares.items()}
-    var["auxiliary data"] = (np.einsum("ij,jk,ki->i", cov, Jp.T @ Jp, cov) if Jp.size
-                             else np.zeros(len(q)))
-    dp = np.abs(np.diag(pb.spec.jacobian_params(q)))
-    out = {"terms": {"measurement": "the features' measurement uncertainty",
-                     "library interpolation": "the master curves' interpolation error",
-                     "model-error floor": "the relative model-error floor (settings)",
-                     "auxiliary data": "the priors' stated uncertainties"},
-           "variance_fraction": {}, "std": {}}
-    for i, name in enumerate(pb.spec.param_names):
-        tot = sum(float(v[i]) for v in var.values())
-        out["variance_fraction"][name] = {k: (float(v[i]) / tot if tot > 0 else 0.0)
-                                          for k, v in var.items()}
-        out["std"][name] = {k: float(dp[i] * math.sqrt(max(float(v[i]), 0.0)))
-                            for k, v in var.items()}
-    return out
+    var = {k: _variance_part(cov, (Jf * w.ravel()[:, None]).T @ Jf) for k, w in shares.items()}
+    var["auxiliary data"] = _variance_part(cov, Jp.T @ Jp) if Jp.size else np.zeros(len(q))
+    frac, std = _budget_split(pb.spec.param_names, np.diag(pb.spec.jacobian_params(q)), var)
+    return {"terms": {"measurement": "the features' measurement uncertainty",
+                      "library interpolation": "the master curves' interpolation error",
+                      "model-error floor": "the relative model-error floor (settings)",
+                      "auxiliary data": "the priors' stated uncertainties"},
+            "variance_fraction": frac, "std": std}
 
 
 def _param_stats(spec: ModelSpec, q, cov):

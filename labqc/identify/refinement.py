@@ -41,7 +41,7 @@ import numpy as np
 from labqc._version import __version__
 from labqc.errors import LabqcError, SimulationError
 from labqc.identify.conditions import ImpactData, RigSetup
-from labqc.identify.library_id import _param_stats
+from labqc.identify.library_id import _budget_split, _param_stats, _variance_part
 from labqc.identify.models import model_spec
 from labqc.identify.priors import check_priors
 from labqc.identify.result import Candidate, Identification
@@ -113,20 +113,14 @@ def error_budget(J, cov_stat, delta, n_trace_rows: int, scale: float, nq: int, n
         return cov_stat, budget
     C = cov_stat / scale
     Jt, Jp = J[:n_trace_rows], J[n_trace_rows:]
-    v_trace = scale * np.einsum("ij,jk,ki->i", C, Jt.T @ Jt, C)
-    v_prior = (scale * np.einsum("ij,jk,ki->i", C, Jp.T @ Jp, C) if Jp.size
-               else np.zeros(C.shape[0]))
+    v_trace = scale * _variance_part(C, Jt.T @ Jt)
+    v_prior = scale * _variance_part(C, Jp.T @ Jp) if Jp.size else np.zeros(C.shape[0])
     b = np.linalg.lstsq(J, delta, rcond=None)[0] if np.any(delta) else np.zeros(J.shape[1])
     cov = cov_stat + np.outer(b, b)
-    dp = np.abs(np.asarray(dparam_dq, float))
+    budget["variance_fraction"], budget["std"] = _budget_split(
+        names[:nq], np.asarray(dparam_dq, float),
+        {"trace noise": v_trace, "auxiliary data": v_prior, "numerical": b ** 2})
     for i, name in enumerate(names[:nq]):
-        parts = {"trace noise": float(v_trace[i]), "auxiliary data": float(v_prior[i]),
-                 "numerical": float(b[i] ** 2)}
-        tot = sum(parts.values())
-        budget["variance_fraction"][name] = {k: (v / tot if tot > 0 else 0.0)
-                                             for k, v in parts.items()}
-        budget["std"][name] = {k: float(dp[i] * math.sqrt(max(v, 0.0)))
-                               for k, v in parts.items()}
         stat = math.sqrt(max(v_trace[i] + v_prior[i], 0.0))
         budget["numerical"]["shift_over_std"][name] = float(b[i] / stat) if stat > 0 else 0.0
     return cov, budget
