@@ -114,6 +114,16 @@ def _gc_aside():
         gc.unfreeze()
 
 
+def _build(result, secs, which) -> object:
+    """A document of the sections ``secs[k]`` for ``k`` in ``which``, each set aside from the
+    garbage collector as it is built (see :func:`_gc_aside`)."""
+    doc = _pages.new_document(result)
+    for k in which:
+        secs[k][2](doc)
+        gc.freeze()
+    return doc
+
+
 def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover - in a child
     """Build the sections ``secs`` into a document of their own, learn the first page number
     and the total from the parent, add the footers, draw the pages into ``path``."""
@@ -122,11 +132,7 @@ def _worker(result, secs: range, path: str, conn) -> None:  # pragma: no cover -
 
         # a forked child has these from the parent already; a spawned one needs them set
         with matplotlib.rc_context(RC), _lean_font_subsets():
-            doc = _pages.new_document(result)
-            every = _pages.sections(result)
-            for k in secs:
-                every[k][2](doc)
-                gc.freeze()  # see _gc_aside
+            doc = _build(result, _pages.sections(result), secs)
             conn.send(("count", len(doc.pages), list(doc.titles)))
             _kind, first, total = conn.recv()
             figs = doc.finish(first, total)
@@ -183,10 +189,7 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
     per = MIN_PAGES_PER_WORKER if method == "fork" else MIN_COST_PER_SPAWNED_WORKER
     workers = max(1, min(workers, int(sum(costs) // per), len(secs)))
     if workers == 1 or method is None:
-        doc = _pages.new_document(result)
-        for _name, _cost, draw in secs:
-            draw(doc)
-            gc.freeze()  # see _gc_aside
+        doc = _build(result, secs, range(len(secs)))
         figs = doc.finish()
         part = folder / "pages.pdf"
         n = len(figs)
