@@ -680,12 +680,7 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
         sel_alt = ap.i_start + np.flatnonzero(ok[ap.i_start: i_alt + 1])
         if sel_alt.size < sel.size:
             try:
-                alt = departure(sel_alt)
-                # nested fits: their difference has the variance var_alt - var_main from
-                # the noise alone; only the excess is model error
-                excess = ((alt.t_dep - t0) ** 2
-                          - max(alt.t_dep_std ** 2 - dep_on.t_dep_std ** 2, 0.0))
-                sens = math.sqrt(max(excess, 0.0))
+                sens = _nested_excess(departure(sel_alt), dep_on)
             except LabqcError:
                 sens = 0.0
         # ... and the change of t0 when the exponent is held at the instantaneous-elastic
@@ -696,11 +691,9 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
         if abs(dep_on.p - lim.onset_elastic_p) > 0.02:
             try:
                 el = departure(sel, (lim.onset_elastic_p - 0.01, lim.onset_elastic_p + 0.01))
-                excess = ((el.t_dep - t0) ** 2
-                          - max(dep_on.t_dep_std ** 2 - el.t_dep_std ** 2, 0.0))
                 # the exponent lies between the two: t0 rectangular between them (std
                 # half-width / sqrt(3))
-                sens_p = math.sqrt(max(excess, 0.0)) / (2.0 * math.sqrt(3.0))
+                sens_p = _nested_excess(dep_on, el) / (2.0 * math.sqrt(3.0))
             except LabqcError:
                 sens_p = 0.0
         t0_std = math.sqrt(dep_on.t_dep_std ** 2 + (lim.onset_model_error * dt) ** 2
@@ -716,6 +709,17 @@ def contact_onset(p: Prepared, pl: Pilot, ap: Approach, s: AnalysisSettings, rig
     return Onset(t0=t0, t0_std=t0_std, x_s=x_s, method=method, fit=dep_on,
                  V=float(pre.velocity(t0)), V_std=pre.velocity_std(t0), checks=checks,
                  warnings=tuple(warnings))
+
+
+def _nested_excess(wide, narrow) -> float:
+    """|t_dep difference| of two nested departure fits beyond what the noise alone gives.
+
+    ``wide`` is the less constrained fit (fewer samples, or a free exponent), ``narrow`` the
+    more constrained one: from the noise alone their difference has the variance
+    var_wide - var_narrow; only the excess is model error [s]."""
+    excess = ((wide.t_dep - narrow.t_dep) ** 2
+              - max(wide.t_dep_std ** 2 - narrow.t_dep_std ** 2, 0.0))
+    return math.sqrt(max(excess, 0.0))
 
 
 def _onset_search(t, x, pre: FreeRunFit, i_dep: int, i_win: int, i_start: int, dt: float,
