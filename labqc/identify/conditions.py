@@ -173,6 +173,12 @@ class ImpactData:
         Maximum deceleration [m/s²] at t_a [s]; contact time [s] (NaN if unknown).
     uncertainty : dict
         Standard uncertainty of each feature (same units); missing ones count as unknown.
+    onset_component : dict
+        The signed part of a feature's standard uncertainty shared through the contact
+        onset (same unit; the change of the feature for an onset one standard uncertainty
+        late; :attr:`labqc.signal.ImpactKinematics.uncertainty_onset`). The features named
+        are correlated: covariance ``c_i·c_j``. Empty (default): the features are
+        independent. Each ``|c|`` must not exceed the feature's ``uncertainty``.
     friction_decel : float or None
         Measured rail-friction deceleration [m/s²] (force / M); None: use the rig's nominal
         friction.
@@ -195,6 +201,7 @@ class ImpactData:
     trace: Any = None
     kinematics: Any = None
     label: str = ""
+    onset_component: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         for k in ("V", "u_max", "t_u", "v_final"):
@@ -212,6 +219,23 @@ class ImpactData:
                 raise LabqcError(f"uncertainty of {k} must be a finite number >= 0, got {v!r}")
             unc[str(k)] = v
         object.__setattr__(self, "uncertainty", unc)
+        comp = {}
+        for k, v in dict(self.onset_component or {}).items():
+            if v is None:
+                continue
+            v = float(v)
+            if k not in FEATURES:
+                raise LabqcError(f"onset_component names {k!r}; allowed: "
+                                 f"{', '.join(FEATURES)}")
+            if not math.isfinite(v):
+                raise LabqcError(f"onset component of {k} must be a finite number, got {v!r}")
+            s = unc.get(k)
+            if s is None or abs(v) > s * (1.0 + 1e-9):
+                raise LabqcError(f"onset component of {k} ({v:.6g}) needs the feature's "
+                                 f"uncertainty and must not exceed it (got "
+                                 f"{'none' if s is None else f'{s:.6g}'})")
+            comp[str(k)] = v
+        object.__setattr__(self, "onset_component", comp)
         if self.v_final >= self.V:
             raise LabqcError(f"v_final = {self.v_final:.6g} m/s is not below V = {self.V:.6g} "
                              "m/s: a passive specimen cannot return more energy than it got "
@@ -226,10 +250,12 @@ class ImpactData:
             raise LabqcError(f"{label or 'the trace'}: the analysis found no rebound; "
                              "identification needs u_max, t_u and v_final")
         unc = {k: kin.uncertainty.get(k) for k in ("V", *FEATURES)}
+        onset = {k: v for k, v in (getattr(kin, "uncertainty_onset", None) or {}).items()
+                 if k in FEATURES and unc.get(k) is not None}
         return cls(V=kin.V, u_max=kin.u_max, t_u=kin.t_u, v_final=kin.v_final, a_max=kin.a_max,
                    t_a=kin.t_a, t_contact=kin.t_contact, uncertainty=unc,
                    friction_decel=float(kin.friction_decel), trace=trace, kinematics=kin,
-                   label=label)
+                   label=label, onset_component=onset)
 
     def value(self, name: str) -> float:
         return float(getattr(self, name))
@@ -250,6 +276,7 @@ class ImpactData:
     def summary(self) -> dict[str, Any]:
         out = {k: getattr(self, k) for k in ("V", *FEATURES)}
         out["uncertainty"] = dict(self.uncertainty)
+        out["onset_component"] = dict(self.onset_component)
         out["friction_decel"] = self.friction_decel
         out["label"] = self.label
         return out

@@ -5,8 +5,13 @@ and every impact, the Hertz scales of E_ref give u_el, theta, a_el and Pi_tau_th
 tau/theta (and chi = sqrt(R u_el)/H for a finite specimen); the master curves give Pi_u,
 Pi_rest, t_u/theta, ... and hence the predicted features u_max = u_el Pi_u, t_u = theta
 (t_u/theta), v_final = V Pi_rest (a_max, t_a, t_contact likewise). The residuals are the
-differences to the measured features divided by their uncertainty (measurement ⊕ library
-interpolation ⊕ a model-error floor), plus one residual per prior (auxiliary test).
+differences to the measured features divided by their uncertainty σ (measurement ⊕ library
+interpolation ⊕ a model-error floor), plus one residual per prior (auxiliary test). The
+features of one impact that share the contact onset's error (its signed component c per
+feature, :attr:`ImpactData.onset_component`: without a surface reference a late onset lowers
+u_max by V·δt0 and t_u, t_a, t_contact by δt0) are whitened with their covariance
+C = diag(σ² − c²) + c cᵀ instead (:func:`_whitening`, a rank-one update); with c = 0 the
+rows are the plain ratios.
 
 1. **Scan** -- the normalised misfit on the table's shape nodes × Pi_tau_theta at
    ``scan_per_decade``; E_ref per node from the priors (SRKV + Y: E_inf fixed, thesis §4.5.1;
@@ -180,6 +185,16 @@ class _Problem:
                 self.meas[i, j] = v
                 self.sig_meas[i, j] = s if math.isfinite(s) and s > 0 else (
                     DEFAULT_REL_STD[f] * v)
+        # the signed onset component of each feature's measurement uncertainty (shared by
+        # the features of one impact: covariance c_i c_j); zero where the impact gives none
+        # or the feature's uncertainty was not given (then DEFAULT_REL_STD, independent)
+        self.onset_c = np.zeros((n_i, n_f))
+        for i, imp in enumerate(impacts):
+            comp = getattr(imp, "onset_component", None) or {}
+            for j, f in enumerate(self.features):
+                s = imp.std(f)
+                if f in comp and math.isfinite(s) and s > 0:
+                    self.onset_c[i, j] = math.copysign(min(abs(comp[f]), s), comp[f])
         self.model_error = float(model_error)
         self.corr = np.zeros((n_i, n_f))
         self.sigma = np.sqrt(self.sig_meas ** 2 + (self.model_error * self.meas) ** 2)
@@ -283,6 +298,46 @@ class _Problem:
                          if k not in ("error", "ok", "status")},
                 "status": np.asarray(r["status"]).reshape(m, n_i)}
 
+    @property
+    def sigma(self) -> np.ndarray:
+        """Each feature's full standard uncertainty (n_imp, n_f): measurement ⊕ library
+        error ⊕ model-error floor. Setting it also sets the residuals' whitening."""
+        return self._sigma
+
+    @sigma.setter
+    def sigma(self, value) -> None:
+        self._sigma = np.asarray(value, float)
+        self._white = _whitening(self._sigma, self.onset_c)
+
+    def whiten(self, d, sigma=None) -> np.ndarray:
+        """Normalised residuals (m, n_imp, n_f) of the differences d = predicted - measured
+        (m, n_imp, n_f): ``d / sigma`` for independent features; with onset components c the
+        differences of one impact are whitened by its covariance C = diag(sigma² − c²) + c cᵀ
+        (:func:`_whitening`), so that the sum of squares is dᵀ C⁻¹ d."""
+        if sigma is None:
+            sig, wh = self._sigma, self._white
+        else:
+            sig = np.asarray(sigma, float)
+            wh = _whitening(sig, self.onset_c)
+        if wh is None:
+            return d / sig[None]
+        sqrt_d, u, alpha = wh
+        y = d / sqrt_d[None]
+        proj = np.sum(y * u[None], axis=2)  # (m, n_imp)
+        return y + (alpha[None] * proj)[:, :, None] * u[None]
+
+    def whitening_matrices(self) -> list[np.ndarray]:
+        """Per impact the matrix W (n_f, n_f) of :meth:`whiten` (residuals W·d, Wᵀ W = C⁻¹)."""
+        out = []
+        for i in range(self.meas.shape[0]):
+            if self._white is None:
+                out.append(np.diag(1.0 / self._sigma[i]))
+                continue
+            sqrt_d, u, alpha = self._white
+            out.append((np.eye(u.shape[1]) + alpha[i] * np.outer(u[i], u[i]))
+                       / sqrt_d[i][None, :])
+        return out
+
     def set_sigma(self, q) -> None:
         """Fix the residual scale at q: measurement ⊕ library error ⊕ model-error floor."""
         p = self.predict(q)
@@ -292,9 +347,8 @@ class _Problem:
     def rows(self, Q, sigma=None, penalties: bool = True) -> np.ndarray:
         """Residual rows (m, n_res): features, priors and (optionally) range penalties."""
         p = self.predict(Q, full=False)
-        sig = self.sigma if sigma is None else sigma
         m = p["pred"].shape[0]
-        rf = (p["pred"] - self.meas[None]) / sig[None]
+        rf = self.whiten(p["pred"] - self.meas[None], sigma)
         rf = np.where(p["ok"][:, :, None], rf, _FAIL).reshape(m, -1)
         parts = [rf]
         Qa = np.atleast_2d(np.asarray(Q, float))
@@ -333,6 +387,28 @@ class _Problem:
         s_lo, s_hi = self.ranges["shape"]
         c = self.spec.to_c(np.array([s_lo, s_hi]))
         return float(c[0]), float(c[1])
+
+
+def _whitening(sigma: np.ndarray, c: np.ndarray):
+    """Whitening of the features of each impact whose covariance is C = diag(σ² − c²) + c cᵀ
+    (σ the full std, c the shared onset components, both (n_imp, n_f)); None if c = 0.
+
+    With D = diag(σ² − c²) and w = D^(-1/2) c, C = D^(1/2) (I + w wᵀ) D^(1/2), and
+    W = (I + α û ûᵀ) D^(-1/2) with û = w/|w|, α = (1 + |w|²)^(-1/2) − 1 satisfies WᵀW = C⁻¹
+    (the symmetric inverse root of I + w wᵀ; a rank-one update, cheaper than a Cholesky
+    factor and vectorised over impacts and trial parameters). Returns (sqrt(D), û, α).
+    D is kept above 1e-12 σ² (a feature whose whole uncertainty is the onset's)."""
+    if not np.any(c):
+        return None
+    sig2 = sigma ** 2
+    d = np.maximum(sig2 - c * c, 1e-12 * sig2)
+    sqrt_d = np.sqrt(d)
+    w = c / sqrt_d
+    s2 = np.sum(w * w, axis=1)
+    norm = np.sqrt(s2)
+    u = np.divide(w, norm[:, None], out=np.zeros_like(w), where=norm[:, None] > 0)
+    alpha = 1.0 / np.sqrt(1.0 + s2) - 1.0
+    return sqrt_d, u, alpha
 
 
 def predict_features(model: str, parameters: dict, impacts, setup: RigSetup, *, library=None,
@@ -641,7 +717,9 @@ def _error_budget(pb: _Problem, q, cov) -> dict | None:
     """Each parameter's variance split into its sources: the features' measurement
     uncertainty, the library's interpolation error, the model-error floor (the three parts
     of every feature's sigma, ``set_sigma``) and the auxiliary data. With cov = (JᵀJ)⁻¹
-    the parts cov·Jᵀ·W_k·J·cov (W_k the part's share of each row's variance) sum to cov."""
+    the parts cov·Jᵀ·W_k·J·cov (W_k the part's share of each row's variance) sum to cov.
+    With onset components the measurement part is diag(s² − c²) + c cᵀ and the parts are
+    cov·Jᵀ(W C_k Wᵀ)J·cov with the whitening W of the rows (they still sum to cov)."""
     if not np.all(np.isfinite(cov)):
         return None
     J = pb.jac(q, penalties=False)
@@ -651,7 +729,28 @@ def _error_budget(pb: _Problem, q, cov) -> dict | None:
     shares = {"measurement": pb.sig_meas ** 2 / sig2, "library interpolation": e ** 2 / sig2,
               "model-error floor": (pb.model_error * pb.meas) ** 2 / sig2}
     Jf, Jp = J[:nf], J[nf:]
-    var = {k: _variance_part(cov, (Jf * w.ravel()[:, None]).T @ Jf) for k, w in shares.items()}
+    if pb._white is None:
+        var = {k: _variance_part(cov, (Jf * w.ravel()[:, None]).T @ Jf)
+               for k, w in shares.items()}
+    else:
+        # whitened rows Jf = W·J_raw (Wᵀ W = C⁻¹ per impact): the part of C_k is
+        # cov·Jfᵀ (W C_k Wᵀ) Jf·cov, and the C_k (measurement with its onset covariance
+        # diag(s² − c²) + c cᵀ, library diag(e²), floor diag(f²)) sum to C
+        c = pb.onset_c
+        n_f = len(pb.features)
+        C_parts = {"measurement": [np.diag(pb.sig_meas[i] ** 2 - c[i] ** 2)
+                                   + np.outer(c[i], c[i]) for i in range(c.shape[0])],
+                   "library interpolation": [np.diag(e[i] ** 2) for i in range(c.shape[0])],
+                   "model-error floor": [np.diag((pb.model_error * pb.meas[i]) ** 2)
+                                         for i in range(c.shape[0])]}
+        Ws = pb.whitening_matrices()
+        var = {}
+        for k, Cs in C_parts.items():
+            M = np.zeros((J.shape[1], J.shape[1]))
+            for i, (W, Ck) in enumerate(zip(Ws, Cs, strict=True)):
+                Ji = Jf[i * n_f:(i + 1) * n_f]
+                M += Ji.T @ (W @ Ck @ W.T) @ Ji
+            var[k] = _variance_part(cov, M)
     var["auxiliary data"] = _variance_part(cov, Jp.T @ Jp) if Jp.size else np.zeros(len(q))
     frac, std = _budget_split(pb.spec.param_names, np.diag(pb.spec.jacobian_params(q)), var)
     return {"terms": {"measurement": "the features' measurement uncertainty",

@@ -183,6 +183,13 @@ class ImpactKinematics:
     Arrays ``t, u, v, a`` hold the smoothed penetration history over the contact with a
     margin (times from onset; u [m], v = du/dt [m/s], a = −d²u/dt² [m/s²]).
 
+    ``uncertainty_onset`` holds the signed part of a feature's uncertainty that comes from
+    the contact onset (same unit as the feature; the change of the feature for an onset one
+    standard uncertainty late): the features it names are fully correlated through it
+    (without a surface reference u_max, t_u, t_a and t_contact; with one t_u, t_a and
+    t_contact, by the onset's small error). Their covariance is ``c_i·c_j`` off the diagonal,
+    ``uncertainty[i]²`` on it; identification weighs them with it.
+
     ``complete`` is False when the trace file says its recording did not finish normally
     (disconnect, killed recorder; ``end_reason`` says why): the values are then those of a
     possibly cut impact and ``warnings`` says so.
@@ -229,6 +236,7 @@ class ImpactKinematics:
     provenance: dict[str, Any] = field(default_factory=dict)
     complete: bool = True
     end_reason: str = ""
+    uncertainty_onset: dict[str, float] = field(default_factory=dict)
 
     @property
     def pi_rest(self) -> float:
@@ -245,6 +253,7 @@ class ImpactKinematics:
             out[k] = getattr(self, k)
             if k in self.uncertainty:
                 out["uncertainty"][k] = self.uncertainty[k]
+        out["uncertainty_onset"] = dict(self.uncertainty_onset)
         out["pi"] = {"Pi_rest": self.restitution}
         out["smoothing"] = {"window": self.window, "order": self.order,
                             "window_s": self.window * self.provenance.get("dt", float("nan")),
@@ -360,6 +369,7 @@ def analyse_impact(trace, rig=None, settings: AnalysisSettings | None = None,
         warnings=rec.warnings + bounded + p.warnings + ap.warnings + on.warnings + rb.warnings
         + en.warnings + ck.warnings,
         provenance=prov, complete=rec.complete, end_reason=rec.end_reason,
+        uncertainty_onset=dict(un.onset),
     )
 
 

@@ -12,7 +12,7 @@ checks.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -183,10 +183,16 @@ class WindowFeatures:
 
 @dataclass(frozen=True)
 class Uncertainties:
-    """Standard uncertainties by feature name (SI units), and the restitution v_final/V."""
+    """Standard uncertainties by feature name (SI units), the restitution v_final/V, and
+    ``onset``: the part of each feature's uncertainty that the contact onset's error gives
+    it, signed (the change of the feature, in its unit, for an onset one standard
+    uncertainty late). Features sharing it are fully correlated through it: a late onset
+    lowers u_max by V·δt0 (without a surface reference) and t_u, t_a, t_contact by δt0.
+    Features not named are independent of the onset."""
 
     values: dict[str, float]
     restitution: float
+    onset: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -1065,11 +1071,17 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
         "v_final": rb.v_final_std,
         "t_contact": math.hypot(t0_std, rb.t_sep_std),
     }
+    # the onset's share, shared by the features measured from it (signed: a late onset
+    # shortens every time from it and, without a surface reference, moves the surface
+    # position x_s = x(t0) toward the specimen by V·δt0, lowering u_max by as much)
+    onset = {"t_u": -t0_std, "t_a": -t0_std, "t_contact": -t0_std}
+    if x_s_std > 0:
+        onset["u_max"] = -x_s_std
     e = rb.v_final / on.V
     unc["restitution"] = abs(e) * math.hypot(unc["v_final"] / rb.v_final, on.V_std / on.V)
     unc["energy_return"] = 200.0 * abs(e) * unc["restitution"]  # d(100 e²) = 200 e de
     unc["peak_g"] = unc["a_max"] / STANDARD_GRAVITY
-    return Uncertainties(values=unc, restitution=e)
+    return Uncertainties(values=unc, restitution=e, onset=onset)
 
 
 def energies(ap: Approach, on: Onset, rb: Rebound, wf: WindowFeatures, un: Uncertainties,
