@@ -160,9 +160,11 @@ def test_parallel_pages_equal_serial(lot_result, tmp_path):
     assert _texts(rs) == _texts(rp)
     n = len(rp.pages)
     assert [i for i, _, _ in seen] == list(range(1, n + 1)) and {m for _, m, _ in seen} == {n}
-    assert seen[0][2] in ("Lot QC report", "Rig, calibration and test conditions")
-    assert [o.title for o in rp.outline if not isinstance(o, list)] == [
-        o.title for o in rs.outline if not isinstance(o, list)]
+    sections = [o.title for o in rs.outline if not isinstance(o, list)]
+    assert [o.title for o in rp.outline if not isinstance(o, list)] == sections
+    # reported as drawn: the first page either process finished is the first of its part
+    # (sections 0-1 and 2-; which one finishes first is a race)
+    assert seen[0][2] in (sections[0], sections[2]), (seen[0], sections[:3])
 
 
 def test_failing_worker_is_an_error(lot_result, tmp_path):

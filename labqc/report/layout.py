@@ -27,6 +27,19 @@ _NUMBER = re.compile(r"^[<>≤≥~]?\s*[+−-]?\d[\d,]*(\.\d+)?(e[+−-]?\d+)?(\
                      r"(\s*%)?$")
 
 
+def page_text(fig, x: float, y: float, s: str, **kw):
+    """``fig.text(x, y, s, **kw)`` (figure coordinates), as a
+    :class:`labqc.report.pdftext.PageText`: drawn into a PDF without matplotlib's per-string
+    text layout where it can be."""
+    from labqc.report.pdftext import PageText
+
+    t = PageText(x=x, y=y, text=s, transform=fig.transSubfigure, **kw)
+    t.set_figure(fig)  # as Figure.text does (the pages are never interactive: no callback)
+    fig.texts.append(t)
+    t._remove_method = fig.texts.remove
+    return t
+
+
 def _numeric(cell: str) -> bool:
     """A table cell that is a number (right-aligned)."""
     return bool(_NUMBER.match(str(cell).strip()))
@@ -119,8 +132,8 @@ class Document:
 
     def _put(self, x_in: float, y_in: float, s: str, size: float = 9, va: str = "baseline",
              ha: str = "left", **kw):
-        return self.fig.text(x_in / PAGE_SIZE_IN[0], self._fy(y_in), s, fontsize=size, va=va,
-                             ha=ha, **kw)
+        return page_text(self.fig, x_in / PAGE_SIZE_IN[0], self._fy(y_in), s, fontsize=size,
+                         va=va, ha=ha, **kw)
 
     # ------------------------------------------------------------------ text
     @staticmethod
@@ -395,8 +408,8 @@ class Document:
         n = len(self.pages) if total is None else total
         for k, fig in enumerate(self.pages, first):
             lean_ticks(fig)
-            fig.text(_MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1], self.footer,
-                     fontsize=8, color=COLORS["grey"])
-            fig.text(1.0 - _MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1],
-                     f"page {k} of {n}", fontsize=8, color=COLORS["grey"], ha="right")
+            page_text(fig, _MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1], self.footer,
+                      fontsize=8, color=COLORS["grey"])
+            page_text(fig, 1.0 - _MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1],
+                      f"page {k} of {n}", fontsize=8, color=COLORS["grey"], ha="right")
         return self.pages

@@ -29,7 +29,10 @@ __all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_
            "MIN_COST_PER_SPAWNED_WORKER"]
 
 #: matplotlib settings of the PDF: TrueType fonts embedded (subsets), no Type 3 fonts.
-RC = {"pdf.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
+#: ``ps.fonttype`` too: matplotlib's PDF backend sizes its glyph subsets by it (256 glyphs
+#: for Type 3), so with 42 each font is embedded once, not once for the characters below
+#: U+0100 and again for the others (fewer fonts to subset; every character in the first).
+RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
 #: A worker process is started only for at least this much work, in the units of
 #: :func:`labqc.report.pages.sections`' costs (a cover page, about 0.1 s of CPU): a process
 #: with its own font subsets costs about as much as drawing 2-3 pages.
