@@ -137,7 +137,13 @@ class AnalysisLimits:
         last 1-5 %), so the fitted window's effective p lies in 3.43-3.74: a rectangle of
         half-width 0.25 about 3.5, std 0.25/sqrt(3).
     separation_model_error : float
-        Model error of the separation fit (synthetic viscoelastic traces) [samples] ...
+        Model error of the separation fit at the sampling's scale [samples] (the
+        departure time's resolution where the fit statistics vanish, a noise-free trace)
+        ... Measured on the coverage benchmark's tuning sets 0-4 (1000 traces, exponent
+        held at 3.5): beyond the fit statistics the separation error is 0-0.25 ms at
+        1.2 kHz (0-0.3 samples), and at 5 kHz 0.15-0.42 ms, which the relative term below
+        covers; the 1-sample floor before (0.83 ms at 1.2 kHz) kept t_contact 98-100 %
+        covered at rms z 0.38-0.64 there.
     separation_model_error_rel : float
         ... in quadrature with this fraction of the contact time: the one-term departure
         law misplaces a soft separation by a time of the contact's scale, not the
@@ -230,7 +236,7 @@ class AnalysisLimits:
     onset_model_error_rel: float = 0.002
     separation_p_bounds: tuple[float, float] = (3.5, 3.5)
     separation_p_std: float = 0.144
-    separation_model_error: float = 1.0
+    separation_model_error: float = 0.25
     separation_model_error_rel: float = 0.005
     separation_pilot_error: float = 4.0
     rebound_stop_fraction: float = 0.2

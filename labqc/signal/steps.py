@@ -28,7 +28,7 @@ from labqc.signal.features import (
     peak_parabola,
 )
 from labqc.signal.limits import LIMITS, AnalysisLimits
-from labqc.signal.smoothing import Smoothed, find_gaps, noise_gain, smooth
+from labqc.signal.smoothing import Smoothed, _savgol_unit, find_gaps, noise_gain, smooth
 from labqc.signal.window import WindowChoice, candidate_windows, choose_window, odd_window
 
 if TYPE_CHECKING:  # types only: kinematics imports this module
@@ -1035,6 +1035,46 @@ def _a_max_bias(w: Window, spread: float) -> float:
     return spread
 
 
+def _bias_order(order: int, deriv: int) -> int:
+    """Power of the window length with which the smoothing bias of the ``deriv``-th
+    derivative of a centred local polynomial of ``order`` grows: order + 1 − deriv when
+    order − deriv is odd, order + 2 − deriv when even (the symmetric window cancels the next
+    odd term); 4 for the value and the velocity of the default cubic."""
+    return order + 1 - deriv if (order - deriv) % 2 else order + 2 - deriv
+
+
+def _kernel_difference(k1: int, k2: int, order: int, deriv: int) -> float:
+    """‖g(k1) − g(k2)‖ of the centred Savitzky–Golay coefficients of two windows (the
+    shorter padded with zeros): the noise gain of the difference of the two estimates."""
+    a, b = _savgol_unit(k1, order, deriv), _savgol_unit(k2, order, deriv)
+    n = max(a.size, b.size)
+    d = np.zeros(n)
+    d[(n - a.size) // 2:(n - a.size) // 2 + a.size] += a
+    d[(n - b.size) // 2:(n - b.size) // 2 + b.size] -= b
+    return float(np.linalg.norm(d))
+
+
+def _window_bias(f0: dict, others: dict, key: str, k: int, order: int, deriv: int,
+                 noise_scale: float) -> float:
+    """The smoothing bias of feature ``key`` at window k from its changes at the
+    sensitivity windows k': each change less what the noise alone gives it (the same noise
+    is already in the feature's noise term: σ·‖g(k') − g(k)‖·``noise_scale`` in the
+    feature's unit), divided by |(k'/k)^q − 1|, the change of a bias growing as k^q
+    (:func:`_bias_order`); the largest over k'. The raw largest change counted the noise
+    twice and the bias up to (1.5^4 − 1) = 4 times: t_u and u_max with a surface reference
+    rms z 0.61-0.80 on the coverage benchmark's tuning sets."""
+    q = _bias_order(order, deriv)
+    out = 0.0
+    for kk, ff in others.items():
+        v = ff.get(key, math.nan)
+        if not np.isfinite(v) or kk == k:
+            continue
+        d = float(v - f0[key])
+        nv = (noise_scale * _kernel_difference(int(kk), int(k), order, deriv)) ** 2
+        out = max(out, math.sqrt(max(d * d - nv, 0.0)) / abs((kk / k) ** q - 1.0))
+    return out
+
+
 def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
                   wf: WindowFeatures, s: AnalysisSettings,
                   lim: AnalysisLimits = LIMITS) -> Uncertainties:
@@ -1056,6 +1096,11 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
     sig_v = ap.sigma_x * noise_gain(w.k, s.order, 1) / dt
     sig_tu = (sig_v / a_tu if math.isfinite(a_tu) and a_tu > 0
               else lim.t_u_resolution * dt)
+    # the smoothing bias of u_max and t_u from their window sensitivity (_window_bias)
+    bias_u = _window_bias(f0, others, "u_max", w.k, s.order, 0, ap.sigma_x)
+    bias_tu = _window_bias(f0, others, "t_u", w.k, s.order, 1,
+                           ap.sigma_x / (dt * a_tu) if math.isfinite(a_tu) and a_tu > 0
+                           else 0.0)
     t0_std, x_s_std = on.t0_std, 0.0
     if on.method == "departure fit":  # the departure law's model error at the contact's scale
         t0_std = math.hypot(t0_std, lim.onset_model_error_rel * (rb.t_sep - on.t0))
@@ -1063,8 +1108,8 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
     unc = {
         "V": on.V_std,
         "friction_decel": ap.friction_std,
-        "u_max": math.sqrt(spread("u_max") ** 2 + sig_u0 ** 2 + x_s_std ** 2),
-        "t_u": math.sqrt(spread("t_u") ** 2 + t0_std ** 2 + sig_tu ** 2),
+        "u_max": math.sqrt(bias_u ** 2 + sig_u0 ** 2 + x_s_std ** 2),
+        "t_u": math.sqrt(bias_tu ** 2 + t0_std ** 2 + sig_tu ** 2),
         "a_max": math.sqrt(_a_max_bias(w, spread("a_max")) ** 2 + sig_a ** 2),
         "t_a": math.sqrt(spread("t_a") ** 2 + t0_std ** 2
                          + (lim.t_a_resolution * dt) ** 2),
