@@ -30,6 +30,8 @@ __all__ = ["PageText", "fast_path_available"]
 
 #: Advances [pt per pt of font size] and glyph indices by (font file, face, character).
 _GLYPHS: dict[tuple, tuple[int, float]] = {}
+#: The FT2Font of each font description (family, style, variant, weight, stretch, file).
+_FONTS: dict[tuple, object] = {}
 
 
 def _pdf_backend():
@@ -122,14 +124,21 @@ def _draw(t: PageText, renderer) -> bool:
     if mpl.rcParams["pdf.fonttype"] != 42 or mpl.rcParams["pdf.use14corefonts"]:
         return False
     prop = t.get_fontproperties()
-    font = renderer._get_font_ttf(prop)
     size = prop.get_size_in_points()
+    fkey = (tuple(prop.get_family()), prop.get_style(), prop.get_variant(),
+            prop.get_weight(), prop.get_stretch(), prop.get_file())
+    font = _FONTS.get(fkey)
+    if font is None:
+        font = _FONTS[fkey] = renderer._get_font_ttf(prop)
     glyphs = []
     width = 0.0
     for ch in s:
-        g = _glyph(font, ch, size, LoadFlags)
+        g = _GLYPHS.get((font.fname, font.face_index, ch))
         if g is None:
-            return False
+            renderer._get_font_ttf(prop)  # sets the size the advance is measured at
+            g = _glyph(font, ch, size, LoadFlags)
+            if g is None:
+                return False
         glyphs.append(g)
         width += g[1]
     width *= size
@@ -144,12 +153,17 @@ def _draw(t: PageText, renderer) -> bool:
         x -= width / 2.0
     pdf = renderer.file
     tracker = pdf._character_tracker
+    # the tracker's answer per character, remembered for this file (it is the same each time)
+    known = pdf.__dict__.setdefault("_labqc_codes", {})
     codes = []
     for ch, (gid, _adv) in zip(s, glyphs, strict=True):
-        subset, code = tracker.track_glyph(font, ch, gid)
-        if subset != 0:
+        ck = (font.fname, font.face_index, ch)
+        sc = known.get(ck)
+        if sc is None:
+            sc = known[ck] = tracker.track_glyph(font, ch, gid)
+        if sc[0] != 0:
             return False  # beyond the first subset (not for the report's characters)
-        codes.append(code)
+        codes.append(sc[1])
     renderer.open_group("text", t.get_gid())
     gc = renderer.new_gc()
     from matplotlib import colors as mcolors
