@@ -22,7 +22,9 @@ rows are the plain ratios.
 3. **Corrections** -- the master curves assume no rail friction and a paraboloid; the
    difference to the real conditions (friction, exact sphere, finite specimen when the
    library has no table for it) is computed by two simulations of the candidate and the
-   candidates are polished again with it.
+   candidates are polished again with it. With a layer table and a sphere the pair is
+   simulated on the specimen itself (the sphere's effect is larger on a finite block than
+   on a half-space); otherwise on a half-space.
 4. **Selection** -- the in-range candidate of least misfit is selected; others within
    ``keep_delta_chi2`` are kept (ambiguous), the rest rejected with the reason (the
    feature it fails, by how many sigma, or the library range it leaves). A solution at the
@@ -628,28 +630,48 @@ def _corrections(pb: _Problem, q, tol: float) -> tuple[np.ndarray, list[str], di
     info = {"applied": [], "specimen": "none"}
     mat = spec.material(spec.params_from_q(q), pb.nu)
     need_spec = pb.finite and not pb.layered
+    # the exact sphere's effect on a finite specimen differs from the half-space's (on the
+    # 100 mm block u_max +2.82 % vs +2.38 %, t_u +3.65 % vs +3.03 % at u_max/R 0.72: the
+    # half-space correction left the MX modulus 1.2 % low, 2.3 sigma): with a layer table it
+    # is computed on the specimen itself, paraboloid vs sphere (two FE runs at the
+    # correction tolerance: library id 1.3-1.7x its time with the half-space pair)
+    sphere_on_spec = pb.finite and pb.layered and setup.shape != "paraboloid"
     for i, imp in enumerate(pb.impacts):
         fric = imp.friction_force(setup)
         if fric <= 0 and setup.shape == "paraboloid" and not need_spec:
             continue
-        try:
-            ref = simulate(mat, Impactor(R=setup.R, M=setup.M, V=imp.V), Specimen(), tol=tol)
-            act = simulate(mat, setup.impactor(imp.V, fric),
-                           setup.specimen() if need_spec else Specimen(), tol=tol)
-        except SimulationError as exc:
-            notes.append(f"impact {imp.label or i + 1}: correction simulation failed ({exc}); "
-                         "features used uncorrected")
-            continue
+        ref = act = None
+        if sphere_on_spec:
+            try:
+                ref = simulate(mat, Impactor(R=setup.R, M=setup.M, V=imp.V), setup.specimen(),
+                               tol=tol)
+                act = simulate(mat, setup.impactor(imp.V, fric), setup.specimen(), tol=tol)
+                info["specimen"] = act.solver
+            except SimulationError as exc:
+                notes.append(f"impact {imp.label or i + 1}: the sphere correction on the "
+                             f"specimen failed ({exc}); computed on a half-space instead")
+                ref = act = None
+        if ref is None:
+            try:
+                ref = simulate(mat, Impactor(R=setup.R, M=setup.M, V=imp.V), Specimen(),
+                               tol=tol)
+                act = simulate(mat, setup.impactor(imp.V, fric),
+                               setup.specimen() if need_spec else Specimen(), tol=tol)
+            except SimulationError as exc:
+                notes.append(f"impact {imp.label or i + 1}: correction simulation failed "
+                             f"({exc}); features used uncorrected")
+                continue
+            if need_spec:
+                info["specimen"] = act.solver
         for j, f in enumerate(pb.features):
             corr[i, j] = float(getattr(act, f)) - float(getattr(ref, f))
         info["applied"].append(i)
-        if need_spec:
-            info["specimen"] = act.solver
     what = []
     if any(imp.friction_force(setup) > 0 for imp in pb.impacts):
         what.append("rail friction")
     if setup.shape == "sphere":
-        what.append("exact sphere")
+        what.append("exact sphere (on the specimen by simulation)" if sphere_on_spec
+                    else "exact sphere")
     if need_spec:
         what.append("finite specimen (by simulation: the library has no "
                     f"{setup.base} finite-specimen table for {spec.name})")
