@@ -117,7 +117,7 @@ from labqc.errors import LabqcError
 from labqc.report import pdf, write_report
 res = pickle.load(open(sys.argv[1], "rb"))
 assert pdf._can_fork(), "a fresh process must be able to fork"
-pdf.MIN_PAGES_PER_WORKER = 1
+pdf.MIN_PAGES_PER_WORKER = 0.01
 calls, seen = [], []
 if sys.argv[3] == "split":
     pdf._chunks = lambda costs, n: calls.append(n) or [range(0, 2), range(2, len(costs))]
@@ -248,7 +248,7 @@ def test_spawned_workers_while_threads_run(lot_result, tmp_path, monkeypatch):
     import threading
 
     serial = write_report(lot_result, tmp_path / "s.pdf", workers=1)
-    monkeypatch.setattr(report_pdf, "MIN_COST_PER_SPAWNED_WORKER", 1)
+    monkeypatch.setattr(report_pdf, "MIN_COST_PER_SPAWNED_WORKER", 0.01)
     methods = []
     real = report_pdf._start_method
     monkeypatch.setattr(report_pdf, "_start_method", lambda: methods.append(real()) or

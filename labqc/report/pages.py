@@ -660,30 +660,30 @@ def new_document(r: LotResult) -> Document:
 
 
 def sections(r: LotResult) -> list[tuple[str, float, Any]]:
-    """The report's sections in order: ``[(name, relative cost, draw(doc)), ...]``.
+    """The report's sections in order: ``[(name, cost [s of CPU], draw(doc)), ...]``.
 
     Each section starts on a new page, so consecutive sections can be drawn into separate
     documents (in parallel) and the pages joined; the cost estimates balance that split.
     """
     dec = {q: _decimals_of(r, q) for q in set(_quantities(r)) | set(SHOWN)}
     n_imp, n_spec = len(r.impacts), len(r.specimens)
-    # costs in units of the cover's (about 0.1 s of CPU), measured on the demo lot, a
-    # 300-trace lot and a 25-lot register (benchmarks/README.md, "Report")
+    # costs: CPU seconds to build and draw (Intel Xeon of the benchmarks), measured on the
+    # demo lot, a 300-trace lot and a 25-lot register (benchmarks/README.md, "Report")
     ident = any(s.identification is not None for s in r.specimens)
     charted = sum(1 for c in r.control.values() if c.get("status", "provisional") != "none")
     out: list[tuple[str, float, Any]] = [
-        ("cover", 1.0, lambda doc: _cover(doc, r)),
-        ("rig", 1.3, lambda doc: _rig_page(doc, r)),
-        ("summary", 1.5 + n_imp / 12 + n_spec / 30, lambda doc: _summary_page(doc, r))]
+        ("cover", 0.02 + 0.0003 * n_spec, lambda doc: _cover(doc, r)),
+        ("rig", 0.02 + 0.00015 * n_imp, lambda doc: _rig_page(doc, r)),
+        ("summary", 0.03 + 0.0015 * n_imp, lambda doc: _summary_page(doc, r))]
     for s in r.specimens:
-        out.append((f"specimen {s.id}", 2.7, lambda doc, s=s: specimen_page(doc, r, s, dec)))
-    out += [("master curves", 1.5 + n_spec / 9 if ident else 0.1,
+        out.append((f"specimen {s.id}", 0.16, lambda doc, s=s: specimen_page(doc, r, s, dec)))
+    out += [("master curves", 0.17 + 0.01 * n_spec if ident else 0.01,
              lambda doc: _master_curve_page(doc, r)),
-            ("parameters", 1.2 + n_spec / 3 if r.spec.identification else 0.1,
+            ("parameters", 0.025 + 0.0037 * n_spec if r.spec.identification else 0.01,
              lambda doc: _parameter_page(doc, r)),
-            ("control charts", (0.5 + 1.4 * charted) if r.control else 0.1,
+            ("control charts", (0.01 + 0.085 * charted) if r.control else 0.01,
              lambda doc: _control_pages(doc, r)),
-            ("provenance", 0.6 + n_imp / 20, lambda doc: _provenance_page(doc, r))]
+            ("provenance", 0.015 + 0.00045 * n_imp, lambda doc: _provenance_page(doc, r))]
     return out
 
 

@@ -34,14 +34,14 @@ __all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_
 #: U+0100 and again for the others (fewer fonts to subset; every character in the first).
 RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
 #: A worker process is started only for at least this much work, in the units of
-#: :func:`labqc.report.pages.sections`' costs (a cover page, about 0.1 s of CPU): a process
-#: with its own font subsets costs about as much as drawing 2-3 pages.
-MIN_PAGES_PER_WORKER = 6
+#: :func:`labqc.report.pages.sections`' costs (seconds of CPU): a process with its own font
+#: subsets costs about 0.1 s. (The name is older than the units: it counted pages once.)
+MIN_PAGES_PER_WORKER = 0.3
 #: When this process runs threads (e.g. a Dask client), forking is unsafe and the drawing
 #: processes are spawned instead: a fresh interpreter that imports matplotlib and labqc and
 #: receives the lot result (about 1 s before it draws), which pays only for a long report:
-#: at least this much work per spawned process (same units; the 300-trace report is ~300).
-MIN_COST_PER_SPAWNED_WORKER = 60
+#: at least this much work per spawned process (same units; the 300-trace report is ~19).
+MIN_COST_PER_SPAWNED_WORKER = 4.0
 
 
 def report_figures(result) -> list[tuple[str, object]]:
@@ -270,7 +270,7 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
         The ``.pdf`` file.
     workers : int, optional
         Processes drawing pages (default: the machine's CPUs, at most 4). Fewer are used
-        when each would get less than :data:`MIN_PAGES_PER_WORKER` cover pages' worth of
+        when each would get less than :data:`MIN_PAGES_PER_WORKER` seconds of
         drawing. When this process runs other threads (e.g. a Dask client) the processes are
         spawned, not forked, and only for at least :data:`MIN_COST_PER_SPAWNED_WORKER` each
         (a long report); a shorter one is drawn in this process.
