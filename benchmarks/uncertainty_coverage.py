@@ -321,9 +321,10 @@ def main() -> None:
     ap.add_argument("--models", default=",".join(MODELS))
     ap.add_argument("--quick", action="store_true", help="n = 1")
     ap.add_argument("--seed-offset", type=int, default=0,
-                    help="another set of round trips (sets 0-4 were used to tune the "
-                         "analysis and the refinement; 5 and 6 were held out for the final "
-                         "check: run 7 or more for new held-out figures)")
+                    help="another set of round trips (sets 0-6 were used to tune the "
+                         "analysis, the refinement and the library's weighting; 7 and 8 were "
+                         "held out for the final check: run 9 or more for new held-out "
+                         "figures)")
     ap.add_argument("--features-only", action="store_true",
                     help="the trace analysis only (no identification)")
     ap.add_argument("--only", default="",
@@ -356,7 +357,7 @@ def main() -> None:
              f"{len(rows)} round trips ({len(errors)} failed), {n} per configuration "
              f"(models x half-space/100 mm block x 1.2/5 kHz x with/without surface "
              f"reference), 2 um noise, auxiliary datum +-2 %, seed set {args.seed_offset} "
-             f"({'held out' if args.seed_offset >= 5 else 'a tuning set'}"
+             f"({'held out' if args.seed_offset >= 7 else 'a tuning set'}"
              f"); {time.perf_counter() - t0:.0f} s "
              f"on {args.workers} worker(s).", ""]
     if args.refine:
