@@ -442,31 +442,42 @@ def _master_curve_page(doc: Document, r: LotResult) -> None:
             hi = min(hi, max(xs) * 10.0)
         x = np.logspace(np.log10(lo), np.log10(hi), 300)
         ax_u, ax_r = doc.axes(6.4, n=2, gap=0.7)
+        # per colour (specimen k takes _CYCLE[k % n]): its specimens' curves as one line
+        # (NaN between them) and their impacts as one marker line per kind - the same marks
+        # as one artist per specimen, far fewer artists for a large lot
+        groups: dict[str, dict[str, list]] = {}
         for k, s in enumerate(ids):
             idn = s.identification
             col = _CYCLE[k % len(_CYCLE)]
+            g = groups.setdefault(col, {"labels": [], "cx": [], "cu": [], "cr": [], "ox": [],
+                                        "ou": [], "or": [], "fx": [], "fu": [], "fr": []})
             shape = idn.parameters.get(shape_key) if shape_key else None
             c_chi = float(idn.pi.get("chi", chi) or 0.0)
             fixed = {f: idn.parameters[f] for f in info.fixed if f in idn.parameters}
             resp = lib.lookup(model, shape=shape, Pi_tau_theta=x, chi=c_chi,
                               nu=setup.get("nu", 0.0), base=base, fixed=fixed or None)
-            lab = f"{s.id}: {shape_key} = {shape:.4g}" if shape_key else s.id
-            ax_u.semilogx(x, resp["Pi_u"], color=col, lw=1.2, label=lab)
-            ax_r.semilogx(x, resp["Pi_rest"], color=col, lw=1.2, label=lab)
-            # the specimen's impacts: one marker line per kind (as many points, few artists)
-            pts = [(p["Pi_tau_theta"], p["Pi_u"], p["Pi_rest"], p.get("corrections") or {},
-                    p) for p in idn.pi_impacts]
-            if pts:
-                x0 = [q[0] for q in pts]
-                ax_u.plot(x0, [q[1] for q in pts], "o", color=col, ms=6, mfc="none")
-                ax_r.plot(x0, [q[2] for q in pts], "o", color=col, ms=6, mfc="none")
-            corr = [q for q in pts if q[3].get("u_max") or q[3].get("v_final")]
-            if corr:
-                xc = [q[0] for q in corr]
-                ax_u.plot(xc, [q[1] - q[3].get("u_max", 0.0) / q[4]["u_el"] for q in corr],
-                          "o", color=col, ms=3.5)
-                ax_r.plot(xc, [q[2] - q[3].get("v_final", 0.0) / q[4]["V"] for q in corr],
-                          "o", color=col, ms=3.5)
+            g["labels"].append(f"{s.id}: {shape_key} = {shape:.4g}" if shape_key else s.id)
+            for key, vals in (("cx", x), ("cu", resp["Pi_u"]), ("cr", resp["Pi_rest"])):
+                g[key] += [*np.asarray(vals, float), math.nan]
+            for p in idn.pi_impacts:
+                g["ox"].append(p["Pi_tau_theta"])
+                g["ou"].append(p["Pi_u"])
+                g["or"].append(p["Pi_rest"])
+                c = p.get("corrections") or {}
+                if c.get("u_max") or c.get("v_final"):
+                    g["fx"].append(p["Pi_tau_theta"])
+                    g["fu"].append(p["Pi_u"] - c.get("u_max", 0.0) / p["u_el"])
+                    g["fr"].append(p["Pi_rest"] - c.get("v_final", 0.0) / p["V"])
+        for col, g in groups.items():
+            lab = g["labels"][0] if len(g["labels"]) == 1 else None
+            ax_u.semilogx(g["cx"], g["cu"], color=col, lw=1.2, label=lab)
+            ax_r.semilogx(g["cx"], g["cr"], color=col, lw=1.2, label=lab)
+            if g["ox"]:
+                ax_u.plot(g["ox"], g["ou"], "o", color=col, ms=6, mfc="none")
+                ax_r.plot(g["ox"], g["or"], "o", color=col, ms=6, mfc="none")
+            if g["fx"]:
+                ax_u.plot(g["fx"], g["fu"], "o", color=col, ms=3.5)
+                ax_r.plot(g["fx"], g["fr"], "o", color=col, ms=3.5)
         ax_u.set_ylabel("Π_u = u_ve / u_el", fontsize=9)
         ax_r.set_ylabel("Π_rest = v_final / V", fontsize=9)
         for ax, loc in ((ax_u, "upper right"), (ax_r, "upper center")):
