@@ -688,7 +688,7 @@ def sections(r: LotResult) -> list[tuple[str, float, Any]]:
         ("summary", 0.03 + 0.0015 * n_imp, lambda doc: _summary_page(doc, r))]
     for s in r.specimens:
         out.append((f"specimen {s.id}", 0.16, lambda doc, s=s: specimen_page(doc, r, s, dec)))
-    out += [("master curves", 0.17 + 0.01 * n_spec if ident else 0.01,
+    out += [("master curves", 0.13 + 0.006 * n_spec if ident else 0.01,
              lambda doc: _master_curve_page(doc, r)),
             ("parameters", 0.025 + 0.0037 * n_spec if r.spec.identification else 0.01,
              lambda doc: _parameter_page(doc, r)),
