@@ -191,3 +191,24 @@ def test_demo_report_text_unchanged(tmp_path, monkeypatch):
     assert len(pages[0]) == len(pages[1]) >= 5
     for k, (f, s) in enumerate(zip(*pages, strict=True)):
         assert f == s, f"page {k + 1}: words differ"
+
+
+def test_plot_text_without_ligatures_one_subset_per_font():
+    """A plot label with "fi" (drawn by matplotlib) would be shaped into a ligature glyph,
+    which matplotlib embeds in a second subset of the font: the document's pages switch
+    ligatures off, so each font is embedded once."""
+    from labqc.report.layout import Document
+
+    doc = Document(header="h", footer="f")
+    doc.new_page("Fits")
+    ax = doc.axes(3.0)
+    ax = ax[0] if isinstance(ax, list) else ax
+    ax.plot([0, 1], [0, 1], label="final fit")
+    ax.set_xlabel("first specimen, fitted")
+    ax.legend()
+    doc.text("the final fit of the first specimen", size=9)
+    r = pypdf.PdfReader(io.BytesIO(_pdf(doc.finish()[0])))
+    fonts = [str(f.get_object()["/BaseFont"]) for f in r.pages[0]["/Resources"]["/Font"].values()]
+    bases = [re.sub(r"^/[A-Z]{6}\+", "", f) for f in fonts]
+    assert len(bases) == len(set(bases)), fonts
+    assert "first specimen, fitted" in r.pages[0].extract_text()

@@ -40,6 +40,20 @@ def page_text(fig, x: float, y: float, s: str, **kw):
     return t
 
 
+def _no_ligatures(fig) -> None:
+    """The plots' texts (drawn by matplotlib) without ligatures, like the page text
+    (:mod:`labqc.report.pdftext`, which has none): a ligature glyph ("fi") stands for two
+    characters, and matplotlib's PDF backend puts such glyphs into a second subset of the
+    font - one more font to subset and embed per drawing process, for one glyph."""
+    from matplotlib.text import Text
+
+    from labqc.report.pdftext import PageText
+
+    for t in fig.findobj(lambda a: isinstance(a, Text) and not isinstance(a, PageText)):
+        if hasattr(t, "set_fontfeatures") and t.get_fontfeatures() is None:
+            t.set_fontfeatures(["-liga"])
+
+
 def _numeric(cell: str) -> bool:
     """A table cell that is a number (right-aligned)."""
     return bool(_NUMBER.match(str(cell).strip()))
@@ -408,6 +422,7 @@ class Document:
         n = len(self.pages) if total is None else total
         for k, fig in enumerate(self.pages, first):
             lean_ticks(fig)
+            _no_ligatures(fig)
             page_text(fig, _MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1], self.footer,
                       fontsize=8, color=COLORS["grey"])
             page_text(fig, 1.0 - _MARGIN_X / PAGE_SIZE_IN[0], 0.35 / PAGE_SIZE_IN[1],
