@@ -10,7 +10,9 @@ few per cent of scatter between specimens (:mod:`labqc.qc.synthetic`), the examp
 workers) after a warm-up run on the demo lot, and the report alone in 1 and 2 processes.
 
 The command ``labqc qc`` is timed too, with ``--no-pdf`` and with the PDF (process start and
-imports included). Run: ``python benchmarks/report.py [--repeats 3] [--specimens 100]``
+imports included), in ``--cli-pairs`` alternating pairs: the report's cost relative to the
+rest is the median of the pairs' ratios (a slow spell of a shared machine hits both runs of a
+pair). Run: ``python benchmarks/report.py [--repeats 3] [--specimens 100]``
 (about 5 minutes on an idle 2-core machine).
 Results: printed and ``benchmarks/results/report.md``.
 """
@@ -67,6 +69,8 @@ def _pages(pdf: Path) -> int:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cli-pairs", type=int, default=10,
+                    help="alternating runs of labqc qc without / with the PDF")
     ap.add_argument("--specimens", type=int, default=100)
     ap.add_argument("--lot", help="folder of the large lot (written once, reused after)")
     args = ap.parse_args()
@@ -96,11 +100,23 @@ def main() -> None:
     def cli(extra):
         subprocess.run(cmd + extra, check=True, capture_output=True, timeout=600)
 
-    cli_no = _median(lambda: cli(["--no-pdf"]), args.repeats)
-    cli_pdf = _median(lambda: cli([]), args.repeats)
-    cli_ratio = (cli_pdf[0] - cli_no[0]) / cli_no[0]
-    print(f"labqc qc (command): {cli_no[0]:.2f} s without PDF, {cli_pdf[0]:.2f} s with; report "
-          f"cost {cli_pdf[0] - cli_no[0]:.2f} s = {cli_ratio:.2f} x the rest")
+    # alternating pairs (without, with the PDF): a slow spell of the machine then hits both
+    # runs of a pair, not all runs of one kind; the ratio is the median of the pairs' ratios
+    runs_no, runs_pdf, pair_ratios = [], [], []
+    for _ in range(args.cli_pairs):
+        runs_no.append(_median(lambda: cli(["--no-pdf"]), 1))
+        runs_pdf.append(_median(lambda: cli([]), 1))
+        pair_ratios.append((runs_pdf[-1][0] - runs_no[-1][0]) / runs_no[-1][0])
+
+    def summary(runs):
+        w = [r[0] for r in runs]
+        return statistics.median(w), min(w), max(w), statistics.median(r[3] for r in runs)
+
+    cli_no, cli_pdf = summary(runs_no), summary(runs_pdf)
+    cli_ratio = statistics.median(pair_ratios)
+    print(f"labqc qc (command, {args.cli_pairs} alternating pairs): {cli_no[0]:.2f} s without "
+          f"PDF, {cli_pdf[0]:.2f} s with (medians); report cost / rest: median of the pairs "
+          f"{cli_ratio:.2f} (pairs {min(pair_ratios):.2f}-{max(pair_ratios):.2f})")
     print(f"demo lot (9 traces, {n_pages} pages): qc without PDF {rest[0]:.2f} s "
           f"(CPU {rest[3]:.2f} s); report 1 process {rep[1][0]:.2f} s (CPU {rep[1][3]:.2f} s), "
           f"2 processes {rep[2][0]:.2f} s (CPU {rep[2][3]:.2f} s); wall ratio report/rest "
@@ -122,8 +138,10 @@ def main() -> None:
               f"{cli_pdf[1]:.2f}–{cli_pdf[2]:.2f} | {cli_pdf[3]:.2f} |",
               "", f"In process: report / rest of qc = {rep[1][0] / rest[0]:.2f} (1 process), "
                   f"{rep[2][0] / rest[0]:.2f} (2 processes); CPU: {rep[1][3] / rest[3]:.2f}. "
-                  f"Command: report cost {cli_pdf[0] - cli_no[0]:.2f} s = {cli_ratio:.2f} x the "
-                  f"rest of `labqc qc` (CPU: {(cli_pdf[3] - cli_no[3]) / cli_no[3]:.2f}). "
+                  f"Command ({args.cli_pairs} alternating pairs): report cost / rest of "
+                  f"`labqc qc` = {cli_ratio:.2f} (median of the pairs, "
+                  f"{min(pair_ratios):.2f}-{max(pair_ratios):.2f}; CPU: "
+                  f"{(cli_pdf[3] - cli_no[3]) / cli_no[3]:.2f}). "
                   f"Report CPU per page: {rep[1][3] / n_pages:.3f} s (1 process), "
                   f"{rep[2][3] / n_pages:.3f} s (2 processes).",
               ""]
