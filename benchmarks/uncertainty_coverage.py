@@ -48,6 +48,17 @@ FEATURES = ("u_max", "t_u", "v_final", "a_max", "t_contact")
 RATES = (1200.0, 5000.0)
 NOISE = 2e-6
 AUX_REL = 0.02
+#: The library's model-error floor for these round trips. LibrarySettings.model_error (0.2 %)
+#: is meant for a real foam (how well a creep law describes it); these traces come from the
+#: law itself, so what is left for the floor is the part of the library's prediction error
+#: that no stated uncertainty covers: the analysis' impact velocity and rail friction are
+#: off by more than their stated uncertainties (benchmarks/prediction_error.py: MX set 5,
+#: V rms z up to 5.5 at 5 kHz with a surface reference, friction +0.0010 m/s² against a
+#: stated 0.0006), which moves u_max and v_final by 0.01-0.08 %. Measured on tuning sets 5
+#: and 6 (MX, LOG, library results inside the 95 % intervals): floor 0 -> MX 82-84 %
+#: (|z| to 12.9); 0.0002 -> 94-95 %; 0.0003 -> 95-96 % (LOG 96-97 %); 0.0005 -> MX 99-100 %;
+#: 0.002 (the library's default) -> MX 100 %, rms z 0.33-0.40.
+BENCH_MODEL_ERROR = 0.0003
 
 
 def random_foam(model: str, rng: np.random.Generator):
@@ -133,7 +144,12 @@ def round_trip(job: dict) -> dict:
             return out
         imp = ImpactData.from_kinematics(kin, tr)
         pri = aux_prior(mat, rng)
-        lid = identify_library([imp], job["model"], setup, priors=pri)
+        kw = {}
+        if job.get("model_error") is not None:
+            from labqc.identify import LibrarySettings
+
+            kw["settings"] = LibrarySettings(model_error=job["model_error"])
+        lid = identify_library([imp], job["model"], setup, priors=pri, **kw)
         out["library"] = _params(lid, mat)
         out["library_diag"] = _diag(lid)
         if job["refine"]:
@@ -332,12 +348,19 @@ def main() -> None:
                          "surface=no, k=0)")
     ap.add_argument("--dump", action="store_true",
                     help="also one line per identified parameter of every round trip")
+    ap.add_argument("--model-error", type=float, default=BENCH_MODEL_ERROR,
+                    help="the library's relative model-error floor (LibrarySettings."
+                         f"model_error) for these synthetic traces (default "
+                         f"{BENCH_MODEL_ERROR:g}; see BENCH_MODEL_ERROR; a negative value: "
+                         "the library's own default, meant for real foams)")
     ap.add_argument("--out", default=str(RESULTS / "uncertainty_coverage.md"))
     args = ap.parse_args()
     n = 1 if args.quick else args.n
     todo = jobs(n, args.refine, tuple(args.models.split(",")), args.features_only,
                 args.seed_offset)
     todo = select(todo, args.only)
+    for j in todo:
+        j["model_error"] = None if args.model_error < 0 else args.model_error
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(max_workers=max(args.workers, 1)) as pool:
@@ -358,7 +381,9 @@ def main() -> None:
              f"(models x half-space/100 mm block x 1.2/5 kHz x with/without surface "
              f"reference), 2 um noise, auxiliary datum +-2 %, seed set {args.seed_offset} "
              f"({'held out' if args.seed_offset >= 7 else 'a tuning set'}"
-             f"); {time.perf_counter() - t0:.0f} s "
+             f"); library model-error floor "
+             f"{'default' if args.model_error < 0 else f'{args.model_error:g}'}"
+             f"; {time.perf_counter() - t0:.0f} s "
              f"on {args.workers} worker(s).", ""]
     if args.refine:
         lines += [f"Refinements rejected by the workflow (chi2/dof above its limit; the library "

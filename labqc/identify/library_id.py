@@ -83,7 +83,14 @@ class LibrarySettings:
         Impact features to match (subset of u_max, t_u, v_final, a_max, t_a, t_contact).
     model_error : float
         Relative model-error floor added in quadrature to every feature's uncertainty (how
-        well a creep law can describe a real foam; also covers solver tolerance).
+        well a creep law can describe a real foam). The master curves' own error is stated
+        by the lookup and the measured impact velocity's by its uncertainty (both added
+        separately); on synthetic traces from the law itself (``benchmarks/
+        uncertainty_coverage.py``, which states its own floor, 0.03 %) what is left is the
+        analysis' V and rail friction being off by more than their stated uncertainties
+        (0.01-0.08 % in u_max and v_final, ``benchmarks/prediction_error.py``): with no
+        floor MX was 82-84 % covered there (|z| to 12.9), with 0.03 % 95-96 %. The 0.2 %
+        default is kept for real foams (no measurement of a law's misfit to one says less).
     scan_per_decade : int
         Pi_tau_theta nodes per decade of the candidate scan.
     scan_floor : float
@@ -197,6 +204,12 @@ class _Problem:
                 s = imp.std(f)
                 if f in comp and math.isfinite(s) and s > 0:
                     self.onset_c[i, j] = math.copysign(min(abs(comp[f]), s), comp[f])
+        # the impact velocity's stated standard uncertainty (0 where the impact gives none):
+        # the predictions scale with V, so its error moves every predicted feature of the
+        # impact together (set_sigma: the component v_comp, covariance v_comp v_compᵀ)
+        self.sig_V = np.array([imp.std("V") if math.isfinite(imp.std("V")) and
+                               imp.std("V") > 0 else 0.0 for imp in impacts])
+        self.v_comp = np.zeros((n_i, n_f))
         self.model_error = float(model_error)
         self.corr = np.zeros((n_i, n_f))
         self.sigma = np.sqrt(self.sig_meas ** 2 + (self.model_error * self.meas) ** 2)
@@ -303,13 +316,39 @@ class _Problem:
     @property
     def sigma(self) -> np.ndarray:
         """Each feature's full standard uncertainty (n_imp, n_f): measurement ⊕ library
-        error ⊕ model-error floor. Setting it also sets the residuals' whitening."""
+        error ⊕ impact velocity ⊕ model-error floor. Setting it also sets the residuals'
+        whitening (with the onset components and the velocity components ``v_comp``)."""
         return self._sigma
 
     @sigma.setter
     def sigma(self, value) -> None:
         self._sigma = np.asarray(value, float)
-        self._white = _whitening(self._sigma, self.onset_c)
+        self._white = _whitening(self._sigma, self.onset_c, self.v_comp)
+
+    def velocity_component(self, q) -> np.ndarray:
+        """The change (n_imp, n_f) of the predicted features at q (without the
+        corrections) when each impact's velocity is one stated standard uncertainty higher
+        (zeros where none is stated). The master curves' Hertz scales are those of the
+        measured V: u_el ~ V^0.8, theta ~ V^-0.2, a_el ~ V^1.2, v_final = Pi_rest·V, and
+        Pi_tau_theta = tau/theta moves with theta."""
+        if not np.any(self.sig_V):
+            return np.zeros_like(self.meas)
+        Y1 = 1.0 / (1.0 - self.nu ** 2)
+        hi = {k: v.copy() for k, v in self.scales1.items()}
+        for i, imp in enumerate(self.impacts):
+            if self.sig_V[i] > 0:
+                hs = hertz_scales(self.setup.R, self.setup.M, imp.V + self.sig_V[i], Y1)
+                hi["u_el"][i], hi["theta"][i] = hs.u_el, hs.theta
+                hi["a_el"][i], hi["V"][i] = hs.a_el, imp.V + self.sig_V[i]
+        Q = np.atleast_2d(np.asarray(q, float))[:1]
+        base = self._predict(Q, False, False)["pred"][0]
+        saved = self.scales1
+        try:
+            self.scales1 = hi
+            up = self._predict(Q, False, False)["pred"][0]
+        finally:
+            self.scales1 = saved
+        return np.nan_to_num(up - base, nan=0.0)
 
     def whiten(self, d, sigma=None) -> np.ndarray:
         """Normalised residuals (m, n_imp, n_f) of the differences d = predicted - measured
@@ -320,9 +359,11 @@ class _Problem:
             sig, wh = self._sigma, self._white
         else:
             sig = np.asarray(sigma, float)
-            wh = _whitening(sig, self.onset_c)
+            wh = _whitening(sig, self.onset_c, self.v_comp)
         if wh is None:
             return d / sig[None]
+        if len(wh) == 1:  # dense per-impact factors (onset and velocity components)
+            return np.einsum("ijk,mik->mij", wh[0], d)
         sqrt_d, u, alpha = wh
         y = d / sqrt_d[None]
         proj = np.sum(y * u[None], axis=2)  # (m, n_imp)
@@ -335,16 +376,22 @@ class _Problem:
             if self._white is None:
                 out.append(np.diag(1.0 / self._sigma[i]))
                 continue
+            if len(self._white) == 1:
+                out.append(self._white[0][i].copy())
+                continue
             sqrt_d, u, alpha = self._white
             out.append((np.eye(u.shape[1]) + alpha[i] * np.outer(u[i], u[i]))
                        / sqrt_d[i][None, :])
         return out
 
     def set_sigma(self, q) -> None:
-        """Fix the residual scale at q: measurement ⊕ library error ⊕ model-error floor."""
+        """Fix the residual scale at q: measurement ⊕ library error ⊕ impact velocity ⊕
+        model-error floor (the velocity part shared by the features of an impact)."""
         p = self.predict(q)
         e = np.nan_to_num(p["err"][0], nan=0.0)
-        self.sigma = np.sqrt(self.sig_meas ** 2 + e ** 2 + (self.model_error * self.meas) ** 2)
+        self.v_comp = self.velocity_component(q)
+        self.sigma = np.sqrt(self.sig_meas ** 2 + e ** 2 + self.v_comp ** 2
+                             + (self.model_error * self.meas) ** 2)
 
     def rows(self, Q, sigma=None, penalties: bool = True) -> np.ndarray:
         """Residual rows (m, n_res): features, priors and (optionally) range penalties."""
@@ -391,7 +438,7 @@ class _Problem:
         return float(c[0]), float(c[1])
 
 
-def _whitening(sigma: np.ndarray, c: np.ndarray):
+def _whitening(sigma: np.ndarray, c: np.ndarray, g: np.ndarray | None = None):
     """Whitening of the features of each impact whose covariance is C = diag(σ² − c²) + c cᵀ
     (σ the full std, c the shared onset components, both (n_imp, n_f)); None if c = 0.
 
@@ -399,7 +446,19 @@ def _whitening(sigma: np.ndarray, c: np.ndarray):
     W = (I + α û ûᵀ) D^(-1/2) with û = w/|w|, α = (1 + |w|²)^(-1/2) − 1 satisfies WᵀW = C⁻¹
     (the symmetric inverse root of I + w wᵀ; a rank-one update, cheaper than a Cholesky
     factor and vectorised over impacts and trial parameters). Returns (sqrt(D), û, α).
-    D is kept above 1e-12 σ² (a feature whose whole uncertainty is the onset's)."""
+    D is kept above 1e-12 σ² (a feature whose whole uncertainty is the onset's).
+
+    With velocity components g (``_Problem.velocity_component``, non-zero where the impact
+    velocity's uncertainty is stated) C = diag(σ² − c² − g²) + c cᵀ + g gᵀ, rank two: then
+    ``(W,)`` with W (n_imp, n_f, n_f) the inverse of C's Cholesky factor per impact
+    (W C Wᵀ = I, so WᵀW = C⁻¹ too)."""
+    if g is not None and np.any(g):
+        sig2 = sigma ** 2
+        d = np.maximum(sig2 - c * c - g * g, 1e-12 * sig2)
+        C = (d[:, :, None] * np.eye(d.shape[1])[None] + c[:, :, None] * c[:, None, :]
+             + g[:, :, None] * g[:, None, :])
+        L = np.linalg.cholesky(C)
+        return (np.linalg.inv(L),)
     if not np.any(c):
         return None
     sig2 = sigma ** 2
@@ -737,8 +796,9 @@ def _budget_split(names, dparam_dq, parts: dict) -> tuple[dict, dict]:
 
 def _error_budget(pb: _Problem, q, cov) -> dict | None:
     """Each parameter's variance split into its sources: the features' measurement
-    uncertainty, the library's interpolation error, the model-error floor (the three parts
-    of every feature's sigma, ``set_sigma``) and the auxiliary data. With cov = (JᵀJ)⁻¹
+    uncertainty, the library's interpolation error, the impact velocity's uncertainty, the
+    model-error floor (the four parts of every feature's sigma, ``set_sigma``) and the
+    auxiliary data. With cov = (JᵀJ)⁻¹
     the parts cov·Jᵀ·W_k·J·cov (W_k the part's share of each row's variance) sum to cov.
     With onset components the measurement part is diag(s² − c²) + c cᵀ and the parts are
     cov·Jᵀ(W C_k Wᵀ)J·cov with the whitening W of the rows (they still sum to cov)."""
@@ -748,7 +808,9 @@ def _error_budget(pb: _Problem, q, cov) -> dict | None:
     nf = pb.meas.size
     e = np.nan_to_num(pb.predict(q)["err"][0], nan=0.0)
     sig2 = pb.sigma ** 2
+    g = pb.v_comp
     shares = {"measurement": pb.sig_meas ** 2 / sig2, "library interpolation": e ** 2 / sig2,
+              "impact velocity": g ** 2 / sig2,
               "model-error floor": (pb.model_error * pb.meas) ** 2 / sig2}
     Jf, Jp = J[:nf], J[nf:]
     if pb._white is None:
@@ -757,12 +819,13 @@ def _error_budget(pb: _Problem, q, cov) -> dict | None:
     else:
         # whitened rows Jf = W·J_raw (Wᵀ W = C⁻¹ per impact): the part of C_k is
         # cov·Jfᵀ (W C_k Wᵀ) Jf·cov, and the C_k (measurement with its onset covariance
-        # diag(s² − c²) + c cᵀ, library diag(e²), floor diag(f²)) sum to C
+        # diag(s² − c²) + c cᵀ, library diag(e²), velocity g gᵀ, floor diag(f²)) sum to C
         c = pb.onset_c
         n_f = len(pb.features)
         C_parts = {"measurement": [np.diag(pb.sig_meas[i] ** 2 - c[i] ** 2)
                                    + np.outer(c[i], c[i]) for i in range(c.shape[0])],
                    "library interpolation": [np.diag(e[i] ** 2) for i in range(c.shape[0])],
+                   "impact velocity": [np.outer(g[i], g[i]) for i in range(c.shape[0])],
                    "model-error floor": [np.diag((pb.model_error * pb.meas[i]) ** 2)
                                          for i in range(c.shape[0])]}
         Ws = pb.whitening_matrices()
@@ -777,6 +840,8 @@ def _error_budget(pb: _Problem, q, cov) -> dict | None:
     frac, std = _budget_split(pb.spec.param_names, np.diag(pb.spec.jacobian_params(q)), var)
     return {"terms": {"measurement": "the features' measurement uncertainty",
                       "library interpolation": "the master curves' interpolation error",
+                      "impact velocity": ("the measured impact velocity's uncertainty (the "
+                                          "predictions scale with V)"),
                       "model-error floor": "the relative model-error floor (settings)",
                       "auxiliary data": "the priors' stated uncertainties"},
             "variance_fraction": frac, "std": std}
@@ -829,6 +894,7 @@ def _check_prior(pb: _Problem, q, k: int, settings: LibrarySettings) -> dict:
     sub = _Problem(pb.spec, pb.impacts, pb.setup, pb.curves, pb.features,
                    pb.priors[:k] + pb.priors[k + 1:], pb.model_error)
     sub.corr = pb.corr
+    sub.v_comp = pb.v_comp
     sub.sigma = pb.sigma
     sub.second_order = pb.second_order
     sub._memo = pb._memo  # predictions do not depend on the priors
