@@ -338,9 +338,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="n = 1")
     ap.add_argument("--seed-offset", type=int, default=0,
                     help="another set of round trips (sets 0-6 were used to tune the "
-                         "analysis, the refinement and the library's weighting; 7 and 8 were "
-                         "held out for the final check: run 9 or more for new held-out "
-                         "figures)")
+                         "analysis, the refinement and the library's weighting; 7 and 8, "
+                         "then 9 and 10 were held out for the final checks: run 11 or more "
+                         "for new held-out figures)")
     ap.add_argument("--features-only", action="store_true",
                     help="the trace analysis only (no identification)")
     ap.add_argument("--only", default="",
