@@ -236,8 +236,9 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
             first += m[1]
         from labqc.report.archive import prepare
 
-        prepare()  # while the workers draw
-        pending, done, drawn = set(conns), 0, {}
+        # pypdf and the ICC profile for the merge are loaded once the first worker is done:
+        # its core is idle then (while all of them draw, this would take CPU from them)
+        pending, done, drawn, prepared = set(conns), 0, {}, False
         while pending:  # phase 2: the pages as they are drawn
             for c in wait(list(pending)):
                 msg = receive(c)
@@ -248,6 +249,9 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
                 else:
                     drawn[c] = msg[1]
                     pending.discard(c)
+                    if not prepared:
+                        prepare()
+                        prepared = True
     finally:
         for c in conns:
             c.close()
