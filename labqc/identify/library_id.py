@@ -699,23 +699,24 @@ def _corrections(pb: _Problem, q, tol: float) -> tuple[np.ndarray, list[str], di
         fric = imp.friction_force(setup)
         if fric <= 0 and setup.shape == "paraboloid" and not need_spec:
             continue
+
+        def pair(ref_specimen, act_specimen, imp=imp, fric=fric):
+            """(master-curve conditions, real conditions) simulated on these specimens."""
+            return (simulate(mat, Impactor(R=setup.R, M=setup.M, V=imp.V), ref_specimen,
+                             tol=tol),
+                    simulate(mat, setup.impactor(imp.V, fric), act_specimen, tol=tol))
+
         ref = act = None
         if sphere_on_spec:
             try:
-                ref = simulate(mat, Impactor(R=setup.R, M=setup.M, V=imp.V), setup.specimen(),
-                               tol=tol)
-                act = simulate(mat, setup.impactor(imp.V, fric), setup.specimen(), tol=tol)
+                ref, act = pair(setup.specimen(), setup.specimen())
                 info["specimen"] = act.solver
             except SimulationError as exc:
                 notes.append(f"impact {imp.label or i + 1}: the sphere correction on the "
                              f"specimen failed ({exc}); computed on a half-space instead")
-                ref = act = None
         if ref is None:
             try:
-                ref = simulate(mat, Impactor(R=setup.R, M=setup.M, V=imp.V), Specimen(),
-                               tol=tol)
-                act = simulate(mat, setup.impactor(imp.V, fric),
-                               setup.specimen() if need_spec else Specimen(), tol=tol)
+                ref, act = pair(Specimen(), setup.specimen() if need_spec else Specimen())
             except SimulationError as exc:
                 notes.append(f"impact {imp.label or i + 1}: correction simulation failed "
                              f"({exc}); features used uncorrected")
