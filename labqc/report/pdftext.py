@@ -72,17 +72,12 @@ def fast_path_available() -> bool:
 def _glyph(font, ch: str, size: float, load_flags) -> tuple[int, float] | None:
     """Glyph index and advance [pt per pt of size] of ``ch`` in ``font`` (set to ``size`` pt
     at 72 dpi); None when the font has no glyph for it."""
-    key = (font.fname, font.face_index, ch)
-    g = _GLYPHS.get(key)
-    if g is None:
-        gid = font.get_char_index(ord(ch))
-        if gid == 0:
-            return None  # not in this font: matplotlib's fallback fonts handle it
-        glyph = font.load_glyph(gid, flags=load_flags.NO_HINTING)
-        # 16.16 fixed point, pixels at the size set at 72 dpi: pt
-        g = (gid, glyph.linearHoriAdvance / 65536.0 / size)
-        _GLYPHS[key] = g
-    return g
+    gid = font.get_char_index(ord(ch))
+    if gid == 0:
+        return None  # not in this font: matplotlib's fallback fonts handle it
+    glyph = font.load_glyph(gid, flags=load_flags.NO_HINTING)
+    # 16.16 fixed point, pixels at the size set at 72 dpi: pt
+    return gid, glyph.linearHoriAdvance / 65536.0 / size
 
 
 class PageText(Text):
@@ -116,7 +111,7 @@ def _draw(t: PageText, renderer) -> bool:
     if ("\n" in s or "$" in s or t.get_rotation() != 0 or t.get_usetex() or t._bbox_patch
             or t.get_path_effects() or t.get_wrap() or t._url or t.get_clip_on()
             and (t.get_clip_box() is not None or t.get_clip_path() is not None)
-            or t.get_va() not in ("baseline",) or t.get_fontfeatures() is not None
+            or t.get_va() != "baseline" or t.get_fontfeatures() is not None
             or t.get_language() is not None):
         return False
     import matplotlib as mpl
@@ -130,15 +125,17 @@ def _draw(t: PageText, renderer) -> bool:
     font = _FONTS.get(fkey)
     if font is None:
         font = _FONTS[fkey] = renderer._get_font_ttf(prop)
+    keys = [(font.fname, font.face_index, ch) for ch in s]  # of _GLYPHS and the tracker's
     glyphs = []
     width = 0.0
-    for ch in s:
-        g = _GLYPHS.get((font.fname, font.face_index, ch))
+    for key in keys:
+        g = _GLYPHS.get(key)
         if g is None:
             renderer._get_font_ttf(prop)  # sets the size the advance is measured at
-            g = _glyph(font, ch, size, LoadFlags)
+            g = _glyph(font, key[2], size, LoadFlags)
             if g is None:
                 return False
+            _GLYPHS[key] = g
         glyphs.append(g)
         width += g[1]
     width *= size
@@ -156,11 +153,10 @@ def _draw(t: PageText, renderer) -> bool:
     # the tracker's answer per character, remembered for this file (it is the same each time)
     known = pdf.__dict__.setdefault("_labqc_codes", {})
     codes = []
-    for ch, (gid, _adv) in zip(s, glyphs, strict=True):
-        ck = (font.fname, font.face_index, ch)
-        sc = known.get(ck)
+    for key, (gid, _adv) in zip(keys, glyphs, strict=True):
+        sc = known.get(key)
         if sc is None:
-            sc = known[ck] = tracker.track_glyph(font, ch, gid)
+            sc = known[key] = tracker.track_glyph(font, key[2], gid)
         if sc[0] != 0:
             return False  # beyond the first subset (not for the report's characters)
         codes.append(sc[1])
