@@ -117,7 +117,7 @@ from labqc.errors import LabqcError
 from labqc.report import pdf, write_report
 res = pickle.load(open(sys.argv[1], "rb"))
 assert pdf._can_fork(), "a fresh process must be able to fork"
-pdf.MIN_PAGES_PER_WORKER = 0.01
+pdf.MIN_COST_PER_FORKED_WORKER = 0.01
 calls, seen = [], []
 if sys.argv[3] == "split":
     pdf._chunks = lambda costs, n: calls.append(n) or [range(0, 2), range(2, len(costs))]

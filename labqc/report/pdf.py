@@ -25,8 +25,8 @@ from labqc.errors import LabqcError
 from labqc.io.atomic import atomic_path
 from labqc.report import pages as _pages
 
-__all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_PER_WORKER",
-           "MIN_COST_PER_SPAWNED_WORKER"]
+__all__ = ["report_figures", "write_report", "save_pages_png", "RC",
+           "MIN_COST_PER_FORKED_WORKER", "MIN_COST_PER_SPAWNED_WORKER"]
 
 #: matplotlib settings of the PDF: TrueType fonts embedded (subsets), no Type 3 fonts.
 #: ``ps.fonttype`` too: matplotlib's PDF backend sizes its glyph subsets by it (256 glyphs
@@ -35,8 +35,8 @@ __all__ = ["report_figures", "write_report", "save_pages_png", "RC", "MIN_PAGES_
 RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "pdf.compression": 6, "svg.fonttype": "none"}
 #: A worker process is started only for at least this much work, in the units of
 #: :func:`labqc.report.pages.sections`' costs (seconds of CPU): a process with its own font
-#: subsets costs about 0.1 s. (The name is older than the units: it counted pages once.)
-MIN_PAGES_PER_WORKER = 0.3
+#: subsets costs about 0.1 s.
+MIN_COST_PER_FORKED_WORKER = 0.3
 #: When this process runs threads (e.g. a Dask client), forking is unsafe and the drawing
 #: processes are spawned instead: a fresh interpreter that imports matplotlib and labqc and
 #: receives the lot result (about 1 s before it draws), which pays only for a long report:
@@ -189,7 +189,7 @@ def _render(result, folder: Path, workers: int, progress) -> tuple[list[Path], l
     secs = _pages.sections(result)
     costs = [c for _, c, _ in secs]
     method = _start_method()
-    per = MIN_PAGES_PER_WORKER if method == "fork" else MIN_COST_PER_SPAWNED_WORKER
+    per = MIN_COST_PER_FORKED_WORKER if method == "fork" else MIN_COST_PER_SPAWNED_WORKER
     workers = max(1, min(workers, int(sum(costs) // per), len(secs)))
     if workers == 1 or method is None:
         doc = _build(result, secs, range(len(secs)))
@@ -274,7 +274,7 @@ def write_report(result, path: str | Path, *, workers: int | None = None,
         The ``.pdf`` file.
     workers : int, optional
         Processes drawing pages (default: the machine's CPUs, at most 4). Fewer are used
-        when each would get less than :data:`MIN_PAGES_PER_WORKER` seconds of
+        when each would get less than :data:`MIN_COST_PER_FORKED_WORKER` seconds of
         drawing. When this process runs other threads (e.g. a Dask client) the processes are
         spawned, not forked, and only for at least :data:`MIN_COST_PER_SPAWNED_WORKER` each
         (a long report); a shorter one is drawn in this process.
