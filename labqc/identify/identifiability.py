@@ -146,8 +146,8 @@ def identifiability(res) -> dict[str, Any]:
         ``combinations``: list of ``{"expression", "exponents", "rel_std", "status"}``, best
         determined first; ``parameters``: name -> ``{"rel_std", "status"}`` (marginal);
         ``determined`` / ``not_determined``: the expressions; ``advice``: what would determine
-        the rest (the combinations not determined or only weakly determined); ``text``: all of it in one sentence. Empty lists when the covariance is not
-        available.
+        the rest (the combinations not determined or only weakly determined); ``text``: all
+        of it in one sentence. Empty lists when the covariance is not available.
     """
     model = res.model
     fixed = {k: v for k, v in res.parameters.items() if k in model_info(model).fixed}

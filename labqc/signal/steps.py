@@ -1093,14 +1093,13 @@ def uncertainties(p: Prepared, ap: Approach, on: Onset, rb: Rebound, w: Window,
     # instead was 3x the actual t_u error with a surface reference at 1.2 kHz (0.04
     # samples rms; the window spread covers it): rms z 0.32 there, now 0.70.
     a_tu = float(np.interp(f0["t_u"], f0["t"], f0["a"])) if "a" in f0 else math.nan
+    slope_tu = math.isfinite(a_tu) and a_tu > 0  # a zero crossing with a slope
     sig_v = ap.sigma_x * noise_gain(w.k, s.order, 1) / dt
-    sig_tu = (sig_v / a_tu if math.isfinite(a_tu) and a_tu > 0
-              else lim.t_u_resolution * dt)
+    sig_tu = sig_v / a_tu if slope_tu else lim.t_u_resolution * dt
     # the smoothing bias of u_max and t_u from their window sensitivity (_window_bias)
     bias_u = _window_bias(f0, others, "u_max", w.k, s.order, 0, ap.sigma_x)
     bias_tu = _window_bias(f0, others, "t_u", w.k, s.order, 1,
-                           ap.sigma_x / (dt * a_tu) if math.isfinite(a_tu) and a_tu > 0
-                           else 0.0)
+                           ap.sigma_x / (dt * a_tu) if slope_tu else 0.0)
     t0_std, x_s_std = on.t0_std, 0.0
     if on.method == "departure fit":  # the departure law's model error at the contact's scale
         t0_std = math.hypot(t0_std, lim.onset_model_error_rel * (rb.t_sep - on.t0))
