@@ -219,3 +219,28 @@ def test_identify_relaxation_profile_and_the_old_geometry(tmp_path):
     # the exact sphere at u/R = 0.2 carries less force than Hertz's paraboloid: a higher Y
     assert Y1 == Y2 and Y1 > 1.01 * Y0, (Y0, Y1, Y2)
     assert "--geometry is deprecated" in old.stderr and new.stderr == ""
+
+
+_NO_CLICK = """
+import sys
+sys.modules["click"] = None  # as on a minimal install: typer >= 0.2x does not install click
+from labqc.cli import main
+sys.argv = ["labqc", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize("args, status, text", [
+    (["analyse", "no-such-trace.h5"], 1, "error:"),  # bad input: one line, status 1
+    (["simulate", "SRKV", "-p", "E_inf=165e3", "-p", "gamma=0.97", "-p", "tau=0.76",
+      "--R", "0.025", "--M", "6.28", "--V", "0.285"], 0, "u_max"),  # a command that works
+])
+def test_commands_run_without_click(args, status, text):
+    """The commands' error handling must not need click: typer vendors it and no longer
+    installs it, and `pip install . && labqc demo` on a fresh machine failed with
+    ModuleNotFoundError: click (the CI's extras had installed click)."""
+    run = subprocess.run([sys.executable, "-c", _NO_CLICK, *args], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == status, run.stderr[-2000:]
+    assert "Traceback" not in run.stderr and "click" not in run.stderr, run.stderr[-2000:]
+    assert text in run.stdout + run.stderr

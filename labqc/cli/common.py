@@ -183,6 +183,25 @@ def add_log_options(app: typer.Typer) -> None:
         if group.typer_instance is not None:
             add_log_options(group.typer_instance)
 
+@functools.lru_cache(maxsize=1)
+def _cli_exits() -> tuple[type, ...]:
+    """The exceptions that carry a deliberate exit or a usage error through
+    :func:`clean_errors`: typer's own, and click's where click is installed. typer 0.2x
+    vendors click (its exceptions derive from ``typer.TyperException``) and no longer
+    installs it - importing click unconditionally broke every command on a minimal install;
+    older typer re-exports click's exceptions (``typer.Exit`` is click's ``Exit``)."""
+    out = [typer.Exit, typer.Abort]
+    if hasattr(typer, "TyperException"):
+        out.append(typer.TyperException)
+    try:
+        import click
+    except ImportError:
+        pass
+    else:
+        out += [click.exceptions.Exit, click.ClickException, click.Abort]
+    return tuple(out)
+
+
 def clean_errors(func):
     """Turn errors into one line on stderr and exit status 1 (no traceback).
 
@@ -197,8 +216,6 @@ def clean_errors(func):
     def wrapper(*args, **kwargs):
         import warnings
 
-        import click
-
         from labqc.errors import LabqcError
 
         try:
@@ -211,7 +228,7 @@ def clean_errors(func):
                 msg = f"missing key {msg}"
             typer.echo(f"error: {msg}", err=True)
             raise typer.Exit(1) from None
-        except (typer.Exit, click.exceptions.Exit, click.ClickException, click.Abort):
+        except _cli_exits():
             raise  # typer's own exits (also a command's deliberate exit status), usage errors
         except MemoryError:
             typer.echo("error: out of memory (MemoryError): the request is too large for "
