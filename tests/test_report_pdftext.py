@@ -200,7 +200,7 @@ def test_plot_text_without_ligatures_one_subset_per_font():
     from labqc.report.layout import Document
 
     doc = Document(header="h", footer="f")
-    doc.new_page("Fits")
+    doc.new_page("Identified fits")  # a heading (va top: matplotlib draws it) with "fi"
     ax = doc.axes(3.0)
     ax = ax[0] if isinstance(ax, list) else ax
     ax.plot([0, 1], [0, 1], label="final fit")

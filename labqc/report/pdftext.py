@@ -90,19 +90,35 @@ class PageText(Text):
         if _draw(self, renderer):
             self.stale = False
             return
-        super().draw(renderer)
+        # matplotlib's drawing; into a PDF without ligatures, as the layer's (a ligature
+        # glyph would put a second subset of the font into it, see layout._no_ligatures)
+        unset = (self.get_fontfeatures() is None and hasattr(self, "set_fontfeatures")
+                 and _pdf_renderer(renderer) is not None)
+        if unset:
+            self.set_fontfeatures(["-liga"])
+        try:
+            super().draw(renderer)
+        finally:
+            if unset:
+                self.set_fontfeatures(None)
+
+
+def _pdf_renderer(renderer):
+    """The PDF renderer drawing now, or None (another backend, or no layer for this
+    matplotlib). PdfPages draws through a MixedModeRenderer; its _renderer is the PDF
+    renderer unless a rasterised artist is being drawn (then it is Agg's)."""
+    if not fast_path_available():
+        return None
+    renderer = getattr(renderer, "_renderer", renderer)
+    return renderer if type(renderer) is _BACKEND[0].RendererPdf else None
 
 
 def _draw(t: PageText, renderer) -> bool:
     """Draw ``t`` into a PDF renderer directly; False (nothing drawn) when it cannot."""
-    if not fast_path_available():
+    renderer = _pdf_renderer(renderer)
+    if renderer is None:
         return False
     bp, FontPath, LoadFlags = _BACKEND
-    # PdfPages draws through a MixedModeRenderer; its _renderer is the PDF renderer unless a
-    # rasterised artist is being drawn (then it is Agg's, and matplotlib draws)
-    renderer = getattr(renderer, "_renderer", renderer)
-    if type(renderer) is not bp.RendererPdf:
-        return False
     if not t.get_visible():
         return True
     s = t.get_text()
